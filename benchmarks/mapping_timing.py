@@ -1,0 +1,69 @@
+"""Time of the body-to-pendulum map, ``Humanoid.pendulum_state(q, v)``, per robot.
+
+Beside it, in the same run, Pinocchio's ``jacobianCenterOfMass`` alone (the floor of the map's cost), so the
+ratio is comparable across machines. Target (issue 2): talos median <= 30 µs.
+
+    python benchmarks/mapping_timing.py [--robots talos g1 icub] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timing import time_calls  # noqa: E402
+
+import dipmpc  # noqa: E402
+from dipmpc.atomic import write_json_atomic  # noqa: E402
+
+TARGET_US = {"talos": 30.0}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robots", nargs="+", default=["talos", "g1", "icub"])
+    parser.add_argument("--json", type=Path, help="write the rows to this JSON file")
+    args = parser.parse_args(argv)
+    rows = []
+    rng = np.random.default_rng(0)
+    for name in args.robots:
+        robot = dipmpc.load_robot(name)
+        q = robot.q_standing
+        v = rng.normal(0.0, 0.3, robot.model.nv)
+        mapping = time_calls(lambda: robot.pendulum_state(q, v))
+        data = robot.model.createData()
+        floor = time_calls(lambda: pin.jacobianCenterOfMass(robot.model, data, q, True))
+        rows.append({
+            "robot": name,
+            "nv": robot.model.nv,
+            "median_us": mapping["median_us"],
+            "p99_us": mapping["p99_us"],
+            "batch_spread_us": [mapping["min_us"], mapping["max_us"]],
+            "jacobian_com_median_us": floor["median_us"],
+            "ratio_to_jacobian_com": mapping["median_us"] / floor["median_us"],
+            "target_us": TARGET_US.get(name),
+        })  # fmt: skip
+    print(f"{'robot':<7} {'nv':>3} {'median µs':>10} {'p99 µs':>8} {'batches µs':>14} {'jacobianCoM µs':>15} {'ratio':>6} {'target':>7}")
+    for row in rows:
+        target = "-" if row["target_us"] is None else f"<= {row['target_us']:.0f}"
+        spread = f"{row['batch_spread_us'][0]:.1f}-{row['batch_spread_us'][1]:.1f}"
+        print(
+            f"{row['robot']:<7} {row['nv']:>3} {row['median_us']:>10.1f} {row['p99_us']:>8.1f} {spread:>14} "
+            f"{row['jacobian_com_median_us']:>15.2f} {row['ratio_to_jacobian_com']:>6.1f} {target:>7}"
+        )
+    if args.json:
+        write_json_atomic(args.json, rows)
+        print(f"wrote {args.json}")
+    missed = [r["robot"] for r in rows if r["target_us"] is not None and r["median_us"] > r["target_us"]]
+    if missed:
+        print(f"target missed for {missed}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""The ``dipmpc`` command line. Each sub-command is a ``_command_<name>`` function registered in :data:`COMMANDS`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Callable
+
+import numpy as np
+
+from .errors import DipmpcError
+
+
+def _add_robots(subparsers) -> None:
+    parser = subparsers.add_parser("robots", help="list the configured robots with their masses")
+    parser.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    parser.set_defaults(run=_command_robots)
+
+
+def _command_robots(args) -> int:
+    from . import available_robots, load_robot
+
+    rows = []
+    for name in available_robots():
+        robot = load_robot(name)
+        rows.append({
+            "name": name,
+            "description": robot.config.description,
+            "mass_kg": robot.total_mass_kg,
+            "lower_mass_kg": robot.lower_mass_kg,
+            "upper_mass_kg": robot.upper_mass_kg,
+            "nv": robot.model.nv,
+        })  # fmt: skip
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"{'robot':<8} {'mass kg':>8} {'lower kg':>9} {'upper kg':>9} {'dofs':>5}  description")
+    for row in rows:
+        print(
+            f"{row['name']:<8} {row['mass_kg']:>8.2f} {row['lower_mass_kg']:>9.2f} {row['upper_mass_kg']:>9.2f} "
+            f"{row['nv'] - 6:>5}  {row['description']}"
+        )
+    return 0
+
+
+def _add_pendulum(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "pendulum", help="map a robot posture onto the reconfigurable double inverted pendulum"
+    )
+    parser.add_argument("robot", help="configured robot name, robot config (.toml) or URDF path")
+    posture = parser.add_mutually_exclusive_group()
+    posture.add_argument("--q", help="configuration: nq numbers separated by spaces or commas (Pinocchio order)")
+    posture.add_argument(
+        "--posture", help="'standing' (the default) or a posture of the robot's SRDF, e.g. 'half_sitting'"
+    )
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.set_defaults(run=_command_pendulum)
+
+
+def _configuration(robot, q_text: str | None, posture: str | None) -> np.ndarray:
+    if q_text is not None:
+        try:
+            q = np.array([float(x) for x in q_text.replace(",", " ").split()])
+        except ValueError:
+            raise DipmpcError(f"--q must be numbers separated by spaces or commas, got {q_text!r}") from None
+        if q.size != robot.model.nq:
+            raise DipmpcError(f"--q has {q.size} numbers but {robot.name} needs nq = {robot.model.nq}")
+        return q
+    if posture in (None, "standing"):
+        return robot.q_standing
+    references = robot.model.referenceConfigurations
+    if posture not in references:
+        names = ["standing", *(entry.key() for entry in references)]
+        raise DipmpcError(f"{robot.name} has no posture {posture!r}; known postures: {', '.join(names)}")
+    return np.array(references[posture])
+
+
+def _command_pendulum(args) -> int:
+    from . import load_robot
+
+    robot = load_robot(args.robot)
+    q = _configuration(robot, args.q, args.posture)
+    summary = robot.summary(q)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"{robot.name}: {summary['mass_kg']:.2f} kg")
+    print(f"  m1 = {summary['m1_kg']:.3f} kg (lower body)   m2 = {summary['m2_kg']:.3f} kg (upper body)")
+    print(f"  l1 = {summary['l1_m']:.4f} m (ankle -> hip)   l2 = {summary['l2_m']:.4f} m (hip -> head)")
+    print(f"  ankle height {summary['ankle_height_m']:.4f} m, CoM error {summary['com_error_m']:.1e} m")
+    print(f"  {'plane':<9} {'θ1 deg':>8} {'θ2 deg':>8} {'d1 m':>7} {'d2 m':>7} {'k1':>6} {'k2':>6} {'residual m':>11}")
+    for plane in ("sagittal", "frontal"):
+        s = summary[plane]
+        print(
+            f"  {plane:<9} {math.degrees(s['theta1_rad']):>8.3f} {math.degrees(s['theta2_rad']):>8.3f} "
+            f"{s['d1_m']:>7.4f} {s['d2_m']:>7.4f} {s['k1']:>6.3f} {s['k2']:>6.3f} {s['residual_m']:>11.4f}"
+        )
+    return 0
+
+
+COMMANDS: list[Callable] = [_add_robots, _add_pendulum]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dipmpc", description="Balance control of humanoids with the reconfigurable double inverted pendulum."
+    )
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in COMMANDS:
+        add(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except DipmpcError as error:
+        print(f"dipmpc {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,448 @@
+"""A humanoid robot seen as a reconfigurable double inverted pendulum.
+
+:class:`Humanoid` wraps a Pinocchio model and its :class:`~dipmpc.robot_config.RobotConfig`: the upper body is the
+subtree of the waist joint, the lower body everything else. It gives the masses and sub-CoMs (with Jacobians), the
+standing posture, the sole frames, the pendulum parameters and the per-tick pendulum state (DESIGN §1).
+
+World frame: x forward, y to the robot's left, z up, the ground at z = 0, and the standing posture puts the
+ankle point above the origin.
+"""
+
+from __future__ import annotations
+
+import difflib
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ConfigurationError
+from .mapping import PendulumState, PlanarState, planar_state
+from .pendulum import PendulumParameters
+from .robot_config import RobotConfig, example_robot_data_dir
+from .urdf import UrdfDescription, read_urdf
+
+PLANES = ("sagittal", "frontal")
+# Tolerances of the standing posture: soles flat and level to 1e-10 (rad and m), configured within 1 mm.
+_FLAT_TOLERANCE = 1e-10
+_LEVEL_TOLERANCE_M = 1e-3
+
+
+class Humanoid:
+    """A URDF humanoid with its body split, standing posture and pendulum parameters.
+
+    Args:
+        config: Which joints and links play which role (see ``robots/*.toml``).
+        description: The parsed URDF; read from ``config.urdf`` when omitted.
+
+    Attributes:
+        model: The Pinocchio model (free-flyer base, plus frames ``dipmpc_left_sole``, ``dipmpc_right_sole`` and
+            ``dipmpc_head``).
+        data: A Pinocchio data this object uses for its own computations; do not share it across threads.
+        q_standing: The standing posture: both soles flat on z = 0, ankle point above the world origin.
+        total_mass_kg, lower_mass_kg, upper_mass_kg: Masses of the whole robot, of the lower and the upper body.
+    """
+
+    def __init__(self, config: RobotConfig, description: UrdfDescription | None = None):
+        self.config = config
+        self.description = description if description is not None else read_urdf(config.urdf)
+        self.model = self.description.model.copy()
+        self.name = config.name
+        model = self.model
+        self.waist_joint_id = self._joint_id(config.waist_joint, "waist_joint")
+        if self.waist_joint_id == 1:
+            raise ConfigurationError(f"{config.source}: the waist joint cannot be the floating base")
+        self.hip_joint_ids = tuple(self._joint_id(leg.hip_pitch_joint, "hip_pitch_joint") for leg in config.legs)
+        self.hip_roll_joint_ids = tuple(self._joint_id(leg.hip_roll_joint, "hip_roll_joint") for leg in config.legs)
+        self.ankle_joint_ids = tuple(
+            self._joint_id(leg.ankle_pitch_joint, "ankle_pitch_joint") for leg in config.legs
+        )
+        self.ankle_roll_joint_ids = tuple(
+            self._joint_id(leg.ankle_roll_joint, "ankle_roll_joint") for leg in config.legs
+        )
+        upper = set(self.subtree_joint_ids(self.waist_joint_id))
+        for leg, hip, ankle in zip(config.legs, self.hip_joint_ids, self.ankle_joint_ids):
+            if hip in upper or ankle in upper:
+                raise ConfigurationError(
+                    f"{config.source}: leg joints {leg.hip_pitch_joint!r}/{leg.ankle_pitch_joint!r} lie in the "
+                    f"subtree of the waist joint {config.waist_joint!r}: pick a waist joint above the trunk only"
+                )
+        self.sole_frame_ids = tuple(
+            self._add_frame(f"dipmpc_{side}_sole", leg.sole_link, np.array(leg.sole_offset_m), "sole_link")
+            for side, leg in zip(("left", "right"), config.legs)
+        )
+        head_offset = self.description.link_com_offset(config.head_link)
+        self.head_frame_id = self._add_frame("dipmpc_head", config.head_link, head_offset, "head_link")
+        self.arm_joint_ids = tuple(
+            joint for root in config.arm_root_joints
+            for joint in self.subtree_joint_ids(self._joint_id(root, "arm_root_joints"))
+        )  # fmt: skip
+        self.arm_v_indices = np.array(
+            [i for j in self.arm_joint_ids for i in range(model.idx_vs[j], model.idx_vs[j] + model.nvs[j])], dtype=int
+        )
+        self.data = model.createData()
+        self._q_shape, self._v_shape = (model.nq,), (model.nv,)
+        self._zero_velocity = np.zeros(model.nv)
+        self.total_mass_kg = float(pin.computeTotalMass(model))
+        pin.computeSubtreeMasses(model, self.data)
+        self.upper_mass_kg = float(self.data.mass[self.waist_joint_id])
+        self.lower_mass_kg = self.total_mass_kg - self.upper_mass_kg
+        self.q_standing = self._standing_posture()
+        self.pendulum_parameters = {plane: self._pendulum_parameters(plane) for plane in PLANES}
+        self._l1_m = self.pendulum_parameters["sagittal"].l1_m
+        self._l2_m = self.pendulum_parameters["sagittal"].l2_m
+
+    # --- structure -------------------------------------------------------------------------------------------
+
+    def subtree_joint_ids(self, joint_id: int) -> list[int]:
+        """Joint ``joint_id`` and all joints below it."""
+        return [joint_id, *self.model.subtrees[joint_id][1:]] if len(self.model.subtrees[joint_id]) else [joint_id]
+
+    def _joint_id(self, name: str, role: str) -> int:
+        if not self.model.existJointName(name):
+            names = [n for n in self.model.names[1:]]
+            close = difflib.get_close_matches(name, names, n=3)
+            hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+            raise ConfigurationError(
+                f"{self.config.source}: {role} = {name!r} is not a joint of {self.description.path.name}{hint}; "
+                f"its joints are {', '.join(names[1:])}"
+            )
+        return self.model.getJointId(name)
+
+    def _add_frame(self, name: str, link: str, offset: np.ndarray, role: str) -> int:
+        if not self.model.existBodyName(link):
+            bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
+            close = difflib.get_close_matches(link, bodies, n=3)
+            hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+            raise ConfigurationError(
+                f"{self.config.source}: {role} = {link!r} is not a link of {self.description.path.name}{hint}"
+            )
+        parent = self.model.frames[self.model.getBodyId(link)]
+        placement = parent.placement * pin.SE3(np.eye(3), offset)
+        frame = pin.Frame(name, parent.parentJoint, self.model.getBodyId(link), placement, pin.FrameType.OP_FRAME)
+        return self.model.addFrame(frame, False)
+
+    def _check_configuration(self, q: np.ndarray) -> np.ndarray:
+        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._q_shape:
+            return q  # the robot loop's fast path
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.model.nq,):
+            raise ValueError(f"q must have shape ({self.model.nq},) for {self.name}, got {q.shape}")
+        return q
+
+    def _check_velocity(self, v: np.ndarray) -> np.ndarray:
+        if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == self._v_shape:
+            return v
+        v = np.asarray(v, dtype=float)
+        if v.shape != (self.model.nv,):
+            raise ValueError(f"v must have shape ({self.model.nv},) for {self.name}, got {v.shape}")
+        return v
+
+    # --- standing posture ------------------------------------------------------------------------------------
+
+    def configuration_from_joints(self, joints: dict[str, float], q0: np.ndarray | None = None) -> np.ndarray:
+        """``q0`` (neutral by default) with the named 1-dof joints set to the given values (rad or m)."""
+        q = pin.neutral(self.model) if q0 is None else np.array(q0, dtype=float)
+        for name, value in joints.items():
+            joint_id = self._joint_id(name, "standing joint")
+            if self.model.nqs[joint_id] != 1:
+                raise ConfigurationError(f"{self.config.source}: standing joint {name!r} is not a 1-dof joint")
+            q[self.model.idx_qs[joint_id]] = value
+        return q
+
+    def _standing_posture(self) -> np.ndarray:
+        config, model = self.config, self.model
+        q = pin.neutral(model)
+        if config.standing_srdf_state is not None:
+            if config.srdf is None:
+                raise ConfigurationError(f"{config.source}: [standing] srdf_state needs an 'srdf' entry")
+            pin.loadReferenceConfigurations(model, str(config.srdf), False)
+            if config.standing_srdf_state not in model.referenceConfigurations:
+                raise ConfigurationError(
+                    f"{config.source}: {config.srdf.name} has no posture {config.standing_srdf_state!r}"
+                )
+            q = model.referenceConfigurations[config.standing_srdf_state].copy()
+        q = self.configuration_from_joints(config.standing_joints, q)
+        q[3:7] /= np.linalg.norm(q[3:7])
+        self._level_soles(q)
+        q = self._place_on_ground(q)
+        low, high = model.lowerPositionLimit[7:], model.upperPositionLimit[7:]
+        outside = np.flatnonzero((q[7:] < low - 1e-9) | (q[7:] > high + 1e-9))
+        if outside.size:
+            names = [self._joint_name_at_q(7 + i) for i in outside]
+            raise ConfigurationError(
+                f"{config.source}: the standing posture puts {names} outside their joint limits; change [standing]"
+            )
+        return q
+
+    def _joint_name_at_q(self, index: int) -> str:
+        for joint_id in range(1, self.model.njoints):
+            if self.model.idx_qs[joint_id] <= index < self.model.idx_qs[joint_id] + self.model.nqs[joint_id]:
+                return self.model.names[joint_id]
+        raise IndexError(index)
+
+    def _level_soles(self, q: np.ndarray) -> None:
+        """Make both soles flat and level with each other by turning each leg's ankle joints and knee.
+
+        The posture as configured may leave the soles tilted (iCub's SRDF posture by 3.6 degrees) or at slightly
+        different heights (an asymmetric posture); this first turns the ankles until the soles are flat, then
+        adds the knee to bring both soles to their mean height.
+        """
+        model, data = self.model, self.data
+        for leg_index in range(2):
+            self._solve_sole(q, leg_index, target_height=None)
+        pin.framesForwardKinematics(model, data, q)
+        heights = [data.oMf[f].translation[2] for f in self.sole_frame_ids]
+        if abs(heights[0] - heights[1]) > _LEVEL_TOLERANCE_M:
+            raise ConfigurationError(
+                f"{self.config.source}: the standing posture puts the two soles at different heights "
+                f"({heights[0]:.4f} m and {heights[1]:.4f} m); make the legs symmetric in [standing]"
+            )
+        for leg_index in range(2):
+            self._solve_sole(q, leg_index, target_height=0.5 * (heights[0] + heights[1]))
+
+    def _solve_sole(self, q: np.ndarray, leg_index: int, target_height: float | None) -> None:
+        """Newton steps on one leg: sole normal vertical, and the sole at ``target_height`` when given."""
+        model, data = self.model, self.data
+        leg, frame, ankle = self.config.legs[leg_index], self.sole_frame_ids[leg_index], self.ankle_joint_ids[leg_index]
+        joints = [ankle, self.ankle_roll_joint_ids[leg_index]]
+        if target_height is not None:
+            joints.append(model.parents[ankle])  # the knee
+        indices = [model.idx_qs[j] for j in joints if model.nqs[j] == 1]
+
+        def error(qq):
+            pin.framesForwardKinematics(model, data, qq)
+            placement = data.oMf[frame]
+            tilt = [placement.rotation[0, 2], placement.rotation[1, 2]]
+            return np.array(tilt if target_height is None else tilt + [placement.translation[2] - target_height])
+
+        for _ in range(30):
+            residual = error(q)
+            if np.abs(residual).max() < _FLAT_TOLERANCE:
+                return
+            jacobian = np.empty((residual.size, len(indices)))
+            for column, index in enumerate(indices):
+                moved = q.copy()
+                moved[index] += 1e-7
+                jacobian[:, column] = (error(moved) - residual) / 1e-7
+            q[indices] -= np.linalg.lstsq(jacobian, residual, rcond=None)[0]
+        raise ConfigurationError(
+            f"{self.config.source}: cannot make the sole of {leg.sole_link!r} flat and level by turning "
+            f"{leg.ankle_pitch_joint!r}, {leg.ankle_roll_joint!r} and the knee (left {np.abs(residual).max():.2e}); "
+            "check the ankle joints and the standing posture"
+        )
+
+    def _place_on_ground(self, q: np.ndarray) -> np.ndarray:
+        """Translate the base so that the soles touch z = 0 and the ankle point is above the origin."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        height = self.data.oMf[self.sole_frame_ids[0]].translation[2]
+        ankle = self.ankle_point(q)
+        q = q.copy()
+        q[:3] -= np.array([ankle[0], ankle[1], height])
+        return q
+
+    # --- kinematics ------------------------------------------------------------------------------------------
+
+    def com(self, q: np.ndarray) -> np.ndarray:
+        """Whole-body CoM at ``q`` (m, world frame)."""
+        return pin.centerOfMass(self.model, self.data, self._check_configuration(q)).copy()
+
+    def sub_coms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower- and upper-body CoMs at ``q`` (m, world frame)."""
+        data = self.data
+        com = pin.centerOfMass(self.model, data, self._check_configuration(q), True)
+        # centerOfMass leaves subtree CoMs in their joint's frame.
+        upper = data.oMi[self.waist_joint_id].act(data.com[self.waist_joint_id])
+        lower = (self.total_mass_kg * com - self.upper_mass_kg * upper) / self.lower_mass_kg
+        return lower, upper
+
+    def sub_com_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians (3 x nv, world frame, m per unit of ``v``) of the lower- and upper-body CoMs at ``q``."""
+        model, data = self.model, self.data
+        jacobian = pin.jacobianCenterOfMass(model, data, self._check_configuration(q), True)
+        upper = pin.getJacobianSubtreeCenterOfMass(model, data, self.waist_joint_id)
+        lower = (self.total_mass_kg * jacobian - self.upper_mass_kg * upper) / self.lower_mass_kg
+        return lower, upper
+
+    def _joint_midpoint(self, joint_ids: tuple[int, int]) -> np.ndarray:
+        oMi = self.data.oMi
+        return 0.5 * (oMi[joint_ids[0]].translation + oMi[joint_ids[1]].translation)
+
+    def ankle_point(self, q: np.ndarray) -> np.ndarray:
+        """Mid-point of the two ankle pitch joint centres (m): the pivot of rod 1."""
+        pin.forwardKinematics(self.model, self.data, self._check_configuration(q))
+        return self._joint_midpoint(self.ankle_joint_ids)
+
+    def hip_point(self, q: np.ndarray) -> np.ndarray:
+        """Mid-point of the two hip pitch joint centres (m): the robot's pivot of rod 2."""
+        pin.forwardKinematics(self.model, self.data, self._check_configuration(q))
+        return self._joint_midpoint(self.hip_joint_ids)
+
+    def head_point(self, q: np.ndarray) -> np.ndarray:
+        """The head link's CoM (m): the top of rod 2."""
+        pin.framesForwardKinematics(self.model, self.data, self._check_configuration(q))
+        return self.data.oMf[self.head_frame_id].translation.copy()
+
+    def sole_placements(self, q: np.ndarray) -> tuple[pin.SE3, pin.SE3]:
+        """World placements of the left and right sole frames."""
+        pin.framesForwardKinematics(self.model, self.data, self._check_configuration(q))
+        return tuple(self.data.oMf[f].copy() for f in self.sole_frame_ids)
+
+    def support_polygon(self, q: np.ndarray) -> np.ndarray:
+        """Corners (k x 2, m) of the convex hull of both sole rectangles projected on the ground, counter-clockwise."""
+        (x_low, x_high), (y_low, y_high) = self.config.sole_x_m, self.config.sole_y_m
+        corners = [
+            placement.act(np.array([x, y, 0.0]))[:2]
+            for placement in self.sole_placements(q)
+            for x, y in ((x_low, y_low), (x_high, y_low), (x_high, y_high), (x_low, y_high))
+        ]
+        return convex_hull(np.array(corners))
+
+    # --- the pendulum ----------------------------------------------------------------------------------------
+
+    def _pendulum_parameters(self, plane: str) -> PendulumParameters:
+        """Pendulum parameters at the standing posture; the inertias are the composite ones about each sub-CoM."""
+        q = self.q_standing
+        ankle, hip, head = self.ankle_point(q), self.hip_point(q), self.head_point(q)
+        pin.ccrba(self.model, self.data, q, np.zeros(self.model.nv))
+        upper = self.data.oYcrb[self.waist_joint_id]
+        lower = self.data.oYcrb[0] - upper
+        # Rotation about the plane's normal: y for the sagittal plane, x for the frontal one.
+        normal = 1 if plane == "sagittal" else 0
+        return PendulumParameters(
+            m1_kg=self.lower_mass_kg,
+            m2_kg=self.upper_mass_kg,
+            l1_m=float(np.linalg.norm(hip - ankle)),
+            l2_m=float(np.linalg.norm(head - hip)),
+            inertia1_kgm2=float(lower.inertia[normal, normal]),
+            inertia2_kgm2=float(upper.inertia[normal, normal]),
+            ankle_height_m=float(ankle[2]),
+        )
+
+    def pendulum_state(self, q: np.ndarray, v: np.ndarray | None = None) -> PendulumState:
+        """The pendulum state in both planes at configuration ``q`` and velocity ``v`` (zero if omitted).
+
+        Rates are the sub-CoM Jacobians times ``v``, differentiated through the map; the ankle point's own
+        velocity (zero while the feet are fixed) is accounted for.
+        """
+        model, data = self.model, self.data
+        q = self._check_configuration(q)
+        v = self._zero_velocity if v is None else self._check_velocity(v)
+        jacobian = pin.jacobianCenterOfMass(model, data, q, True)
+        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, self.waist_joint_id)
+        left, right = self.ankle_joint_ids
+        ankle_jacobian = pin.getJointJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)[:3]
+        ankle_jacobian += pin.getJointJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)[:3]
+        # Plain floats from here on: the planar maths is a few dozen scalar operations.
+        com, upper = data.com[0].tolist(), data.com[self.waist_joint_id].tolist()
+        com_rate, upper_rate = (jacobian @ v).tolist(), (upper_jacobian @ v).tolist()
+        ankle_rate = (ankle_jacobian @ v).tolist()
+        oMi = data.oMi
+        ankle_left, ankle_right = oMi[left].translation.tolist(), oMi[right].translation.tolist()
+        hip_left, hip_right = (oMi[j].translation.tolist() for j in self.hip_joint_ids)
+        mass_ratio, upper_ratio = self.total_mass_kg / self.lower_mass_kg, self.upper_mass_kg / self.lower_mass_kg
+        lower = [mass_ratio * c - upper_ratio * u for c, u in zip(com, upper)]
+        lower_rate = [mass_ratio * c - upper_ratio * u for c, u in zip(com_rate, upper_rate)]
+        planes = [
+            planar_state(
+                (0.5 * (ankle_left[axis] + ankle_right[axis]), 0.5 * (ankle_left[2] + ankle_right[2])),
+                (0.5 * ankle_rate[axis], 0.5 * ankle_rate[2]),
+                (lower[axis], lower[2]), (lower_rate[axis], lower_rate[2]),
+                (upper[axis], upper[2]), (upper_rate[axis], upper_rate[2]),
+                (0.5 * (hip_left[axis] + hip_right[axis]), 0.5 * (hip_left[2] + hip_right[2])),
+                self._l1_m, self._l2_m,
+            )  # fmt: skip
+            for axis in (0, 1)
+        ]
+        return PendulumState(
+            planes[0], planes[1], np.array(com), np.array(lower), np.array(upper), self.lower_mass_kg,
+            self.upper_mass_kg,
+        )  # fmt: skip
+
+    def sub_coms_from_pendulum(self, sagittal: PlanarState, frontal: PlanarState) -> tuple[np.ndarray, np.ndarray]:
+        """Inverse map: the lower and upper CoM positions (m) that two planar states place.
+
+        x comes from the sagittal plane, y from the frontal one; the two planes each give a height, and the
+        mean of the two is used (they agree for a state mapped from the robot).
+        """
+        (lower_x, lower_z), (upper_x, upper_z) = sagittal.sub_coms()
+        (lower_y, lower_zf), (upper_y, upper_zf) = frontal.sub_coms()
+        lower = np.array([lower_x, lower_y, 0.5 * (lower_z + lower_zf)])
+        upper = np.array([upper_x, upper_y, 0.5 * (upper_z + upper_zf)])
+        return lower, upper
+
+    def summary(self, q: np.ndarray | None = None) -> dict:
+        """Masses, pendulum parameters and pendulum state at ``q`` (standing posture by default), for JSON."""
+        q = self.q_standing if q is None else q
+        state = self.pendulum_state(q)
+        sagittal = self.pendulum_parameters["sagittal"]
+        return {
+            "robot": self.name,
+            "mass_kg": self.total_mass_kg,
+            "m1_kg": sagittal.m1_kg,
+            "m2_kg": sagittal.m2_kg,
+            "l1_m": sagittal.l1_m,
+            "l2_m": sagittal.l2_m,
+            "ankle_height_m": sagittal.ankle_height_m,
+            "inertia1_kgm2": {p: self.pendulum_parameters[p].inertia1_kgm2 for p in PLANES},
+            "inertia2_kgm2": {p: self.pendulum_parameters[p].inertia2_kgm2 for p in PLANES},
+            "com_m": state.com_m.tolist(),
+            "com_error_m": state.com_error_m,
+            "sagittal": state.sagittal.as_dict(),
+            "frontal": state.frontal.as_dict(),
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"Humanoid({self.name!r}, {self.total_mass_kg:.2f} kg = {self.lower_mass_kg:.2f} lower "
+            f"+ {self.upper_mass_kg:.2f} upper, nq={self.model.nq}, nv={self.model.nv})"
+        )
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull of 2-D points, counter-clockwise (Andrew's monotone chain)."""
+    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+    if len(pts) <= 2:
+        return np.array(pts)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def mesh_package_dirs() -> list[str]:
+    """Folders where ``package://`` mesh paths resolve (example-robot-data's share folder)."""
+    return [str(example_robot_data_dir().parent)]
+
+
+def load_robot(robot: str | Path, **overrides) -> Humanoid:
+    """Load a humanoid by configured name (``"talos"``), robot configuration file (``.toml``) or URDF path.
+
+    A URDF with no configuration is handled by detecting the legs, feet, waist, head and arms from its kinematic
+    tree (:func:`dipmpc.detection.detect_config`). Keyword arguments override any entry of the configuration,
+    detected or not: ``waist_joint="torso_joint"``, ``left_leg={"sole_link": "l_foot"}``, ``sole_x_m=(-0.1, 0.1)``.
+    """
+    from .detection import detect_config
+    from .robot_config import config_path, load_config
+
+    text = str(robot)
+    if text.endswith(".toml"):
+        config = load_config(text)
+        return Humanoid(config.replace(**overrides) if overrides else config)
+    if text.endswith(".urdf") or text.endswith(".xml") or Path(text).is_file():
+        description = read_urdf(text)
+        return Humanoid(detect_config(description, **overrides), description)
+    config = load_config(config_path(text))
+    return Humanoid(config.replace(**overrides) if overrides else config)
+

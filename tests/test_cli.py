@@ -1,0 +1,53 @@
+"""The command line, run as a user would run it."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+from conftest import CONFIGURED_ROBOTS, cached_robot
+
+
+def dipmpc(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "dipmpc.cli", *args], capture_output=True, text=True, check=check)
+
+
+def test_robots_json_lists_masses():
+    rows = json.loads(dipmpc("robots", "--json").stdout)
+    by_name = {row["name"]: row for row in rows}
+    for name in CONFIGURED_ROBOTS:
+        row = by_name[name]
+        assert row["mass_kg"] == pytest.approx(row["lower_mass_kg"] + row["upper_mass_kg"])
+        assert row["mass_kg"] == pytest.approx(cached_robot(name).total_mass_kg)
+
+
+def test_pendulum_json_has_both_planes():
+    out = json.loads(dipmpc("pendulum", "talos", "--json").stdout)
+    for key in ("m1_kg", "m2_kg", "l1_m", "l2_m", "com_error_m"):
+        assert isinstance(out[key], float)
+    assert out["com_error_m"] <= 1e-9
+    for plane in ("sagittal", "frontal"):
+        s = out[plane]
+        assert s["k1"] == pytest.approx(s["d1_m"] / out["l1_m"])
+        assert s["k2"] == pytest.approx(s["d2_m"] / out["l2_m"])
+        assert abs(s["theta1_rad"]) < 0.2 and math.isfinite(s["theta2_rad"])
+
+
+def test_pendulum_at_a_given_configuration():
+    robot = cached_robot("g1")
+    q = robot.q_standing.copy()
+    q[2] += 0.5  # lifting the robot changes no pendulum coordinate
+    standing = json.loads(dipmpc("pendulum", "g1", "--json").stdout)
+    lifted = json.loads(dipmpc("pendulum", "g1", "--json", "--q=" + ",".join(map(str, q))).stdout)
+    assert lifted["sagittal"]["theta1_rad"] == pytest.approx(standing["sagittal"]["theta1_rad"], abs=1e-9)
+
+
+def test_cli_errors_are_one_line_with_the_fix():
+    result = dipmpc("pendulum", "nao", check=False)
+    assert result.returncode == 2
+    assert "unknown robot 'nao'" in result.stderr and "Traceback" not in result.stderr
+    result = dipmpc("pendulum", "talos", "--q", "1 2 3", check=False)
+    assert result.returncode == 2 and "needs nq = 39" in result.stderr
+    result = dipmpc("pendulum", "talos", "--posture", "crouch", check=False)
+    assert result.returncode == 2 and "half_sitting" in result.stderr
