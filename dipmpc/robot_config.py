@@ -7,6 +7,7 @@ top of the source tree; a built wheel carries the same folder as ``dipmpc/robots
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,24 @@ class LegConfig:
 
 
 @dataclass(frozen=True)
+class ReachRanges:
+    """What the robot can realise of its pendulum in one plane, as ``(min, max)`` ranges.
+
+    ``k1``, ``k2`` are normalised mass positions ``d / l``; ``theta1_rad`` is the lean of rod 1 and
+    ``hip_angle_rad`` the angle of rod 2 relative to rod 1 (``θ2 - θ1``). Written in the robot configuration in
+    degrees; conservative guesses until measured with whole-body IK sweeps.
+    """
+
+    k1: tuple[float, float]
+    k2: tuple[float, float]
+    theta1_rad: tuple[float, float]
+    hip_angle_rad: tuple[float, float]
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {name: list(getattr(self, name)) for name in ("k1", "k2", "theta1_rad", "hip_angle_rad")}
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     """Everything dipmpc needs to know about a humanoid beyond its URDF.
 
@@ -56,6 +75,7 @@ class RobotConfig:
         standing_joints: Joint angles of the standing posture (rad), for joints not at zero. Applied on top of
             the SRDF state when both are given.
         description: One line for listings.
+        reach: Reachable pendulum ranges per plane (``"sagittal"``, ``"frontal"``); ``None`` when unknown.
         source: Where this configuration came from (a file path, or ``"detected from <urdf>"``).
     """
 
@@ -72,6 +92,7 @@ class RobotConfig:
     standing_srdf_state: str | None = None
     standing_joints: Mapping[str, float] = field(default_factory=dict)
     description: str = ""
+    reach: Mapping[str, ReachRanges] | None = None
     source: str = ""
 
     @property
@@ -156,6 +177,7 @@ _TOP_LEVEL_KEYS = {
     "left_leg": dict,
     "right_leg": dict,
     "sole": dict,
+    "reach": dict,
 }
 _REQUIRED_KEYS = ("name", "urdf", "waist_joint", "head_link", "left_leg", "right_leg", "sole")
 _LEG_KEYS = {field.name for field in dataclasses.fields(LegConfig)}
@@ -175,6 +197,7 @@ def config_from_mapping(raw: Mapping[str, Any], source: str, base_dir: Path | No
     sole = raw["sole"]
     _check_keys(sole, {"x_m", "y_m"}, source, "[sole]")
     srdf = raw.get("srdf")
+    reach = raw.get("reach")
     return RobotConfig(
         name=raw["name"],
         description=raw.get("description", ""),
@@ -189,8 +212,36 @@ def config_from_mapping(raw: Mapping[str, Any], source: str, base_dir: Path | No
         sole_y_m=_interval(sole.get("y_m"), source, "[sole] y_m"),
         standing_srdf_state=standing.get("srdf_state"),
         standing_joints={str(k): float(v) for k, v in standing.get("joints", {}).items()},
+        reach=None if reach is None else _reach(reach, source),
         source=source,
     )
+
+
+_REACH_KEYS = {"k1": 1.0, "k2": 1.0, "theta1_deg": math.pi / 180.0, "hip_angle_deg": math.pi / 180.0}
+
+
+def _reach(raw: Any, source: str) -> dict[str, ReachRanges]:
+    if isinstance(raw, Mapping) and all(isinstance(v, ReachRanges) for v in raw.values()):
+        return dict(raw)
+    _check_keys(raw, {"sagittal", "frontal"}, source, "[reach]")
+    ranges = {}
+    for plane, table in raw.items():
+        where = f"[reach.{plane}]"
+        _check_keys(table, _REACH_KEYS, source, where)
+        missing = sorted(set(_REACH_KEYS) - set(table))
+        if missing:
+            raise ConfigurationError(f"{source}: {where} misses {missing}")
+        values = {}
+        for key, scale in _REACH_KEYS.items():
+            try:
+                low, high = (float(x) * scale for x in table[key])
+            except (TypeError, ValueError):
+                raise ConfigurationError(f"{source}: {where} {key} must be [min, max], got {table[key]!r}") from None
+            if not low < high:
+                raise ConfigurationError(f"{source}: {where} {key} = {table[key]} must have min < max")
+            values[key.replace("_deg", "_rad")] = (low, high)
+        ranges[plane] = ReachRanges(**values)
+    return ranges
 
 
 def _check_keys(raw: Mapping[str, Any], allowed, source: str, where: str) -> None:
@@ -247,12 +298,14 @@ def _as_mapping(config: RobotConfig) -> dict[str, Any]:
     }
     if config.srdf is not None:
         raw["srdf"] = str(config.srdf)
+    if config.reach is not None:
+        raw["reach"] = dict(config.reach)
     return raw
 
 
 _OVERRIDABLE = {
     "name", "description", "urdf", "srdf", "waist_joint", "head_link", "arm_root_joints",
-    "standing_srdf_state", "standing_joints", "left_leg", "right_leg", "sole_x_m", "sole_y_m",
+    "standing_srdf_state", "standing_joints", "left_leg", "right_leg", "sole_x_m", "sole_y_m", "reach",
 }  # fmt: skip
 
 
