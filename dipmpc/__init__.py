@@ -3,7 +3,8 @@
 from .errors import ConfigurationError, DipmpcError, RobotDescriptionError, UnknownRobotError
 from .humanoid import PLANES, Humanoid, load_robot
 from .mapping import PendulumState, PlanarState
-from .pendulum import PendulumParameters
+from .limits import PlanarLimits, planar_limits
+from .pendulum import PendulumParameters, ReconfigurablePendulum
 from .robot_config import LegConfig, RobotConfig, available_robots
 
 __version__ = "0.1.0"
@@ -16,10 +17,13 @@ __all__ = [
     "PLANES",
     "PendulumParameters",
     "PendulumState",
+    "PlanarLimits",
     "PlanarState",
     "RobotConfig",
+    "ReconfigurablePendulum",
     "RobotDescriptionError",
     "UnknownRobotError",
     "available_robots",
     "load_robot",
+    "planar_limits",
 ]

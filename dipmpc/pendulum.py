@@ -1,4 +1,4 @@
-"""The reconfigurable double inverted pendulum (RDIP): its parameters.
+"""The reconfigurable double inverted pendulum (RDIP): parameters and equations of motion.
 
 Planar model (DESIGN §1). Rod 1 pivots at the ankle point, rod 2 at the top of rod 1; point mass ``m1`` slides
 along rod 1 at distance ``d1`` from the ankle, ``m2`` along rod 2 at ``d2`` from the top of rod 1. Leans ``θ1``,
@@ -8,7 +8,11 @@ in the sagittal plane, +y to the robot's left in the frontal plane).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
 
 GRAVITY_M_S2 = 9.81
 
@@ -48,3 +52,251 @@ class PendulumParameters:
     @property
     def total_mass_kg(self) -> float:
         return self.m1_kg + self.m2_kg
+
+
+# Generalised-force map: u = (τ1 ankle, τ2 hip, f1, f2) -> Q = S u. The hip torque acts between the rods, so it
+# drives θ2 and reacts on θ1.
+ACTUATION = np.array([
+    [1.0, -1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0],
+])  # fmt: skip
+ACTUATION_INVERSE = np.linalg.inv(ACTUATION)
+
+COORDINATES = ("theta1_rad", "theta2_rad", "d1_m", "d2_m")
+INPUTS = ("ankle_torque_nm", "hip_torque_nm", "force1_n", "force2_n")
+
+
+class ReconfigurablePendulum:
+    r"""Equations of motion of the planar reconfigurable double inverted pendulum.
+
+    Coordinates ``q = (θ1, θ2, d1, d2)`` (rad, rad, m, m), the pivot (ankle point) at the origin; with
+    :math:`u(θ) = (\sin θ, \cos θ)` the masses sit at :math:`p_1 = d_1 u(θ_1)` and
+    :math:`p_2 = l_1 u(θ_1) + d_2 u(θ_2)` in (horizontal, vertical) coordinates. Lagrange's equations give
+
+    .. math:: M(q) \ddot q + b(q, \dot q) = S u + Q_{ext},
+
+    with :math:`b` the Coriolis, centrifugal and gravity terms, :math:`u = (τ_1, τ_2, f_1, f_2)`: ankle torque
+    on rod 1 (N m), hip torque of rod 1 on rod 2 (N m), forces along the rods on the masses (N), and
+    :math:`S` = :data:`ACTUATION`. Torques are positive in the sense of increasing θ (towards +horizontal).
+
+    The model is fully actuated; what makes balancing hard is that τ1 is bounded by the centre of pressure
+    staying under the feet (:meth:`cop`).
+    """
+
+    def __init__(self, params: PendulumParameters):
+        self.params = params
+
+    # --- dynamics --------------------------------------------------------------------------------------------
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space inertia matrix M(q) (4 x 4; kg m², kg m, kg)."""
+        p = self.params
+        theta1, theta2, d1, d2 = q
+        m1, m2, l1 = p.m1_kg, p.m2_kg, p.l1_m
+        c, s = math.cos(theta1 - theta2), math.sin(theta1 - theta2)
+        m12 = m2 * l1 * d2 * c
+        m14 = -m2 * l1 * s
+        return np.array([
+            [m1 * d1 * d1 + m2 * l1 * l1 + p.inertia1_kgm2, m12, 0.0, m14],
+            [m12, m2 * d2 * d2 + p.inertia2_kgm2, 0.0, 0.0],
+            [0.0, 0.0, m1, 0.0],
+            [m14, 0.0, 0.0, m2],
+        ])  # fmt: skip
+
+    def bias(self, q, dq) -> np.ndarray:
+        """Coriolis, centrifugal and gravity generalised forces b(q, q̇) (N m, N m, N, N)."""
+        p = self.params
+        theta1, theta2, d1, d2 = q
+        w1, w2, v1, v2 = dq
+        m1, m2, l1, g = p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2
+        c, s = math.cos(theta1 - theta2), math.sin(theta1 - theta2)
+        return np.array([
+            2 * m1 * d1 * v1 * w1 + m2 * l1 * (2 * v2 * w2 * c + d2 * w2 * w2 * s)
+            - g * (m1 * d1 + m2 * l1) * math.sin(theta1),
+            m2 * d2 * (2 * v2 * w2 - l1 * w1 * w1 * s) - g * m2 * d2 * math.sin(theta2),
+            -m1 * d1 * w1 * w1 + g * m1 * math.cos(theta1),
+            -m2 * (l1 * w1 * w1 * c + d2 * w2 * w2) + g * m2 * math.cos(theta2),
+        ])  # fmt: skip
+
+    def forward_dynamics(self, q, dq, u, f_ext=None) -> np.ndarray:
+        """Accelerations q̈ under inputs ``u`` and optional external generalised forces ``f_ext``."""
+        rhs = ACTUATION @ np.asarray(u, dtype=float) - self.bias(q, dq)
+        if f_ext is not None:
+            rhs += f_ext
+        return np.linalg.solve(self.mass_matrix(q), rhs)
+
+    def inverse_dynamics(self, q, dq, ddq, f_ext=None) -> np.ndarray:
+        """Inputs u = (τ1, τ2, f1, f2) that produce accelerations ``ddq`` (the model is fully actuated)."""
+        generalised = self.mass_matrix(q) @ np.asarray(ddq, dtype=float) + self.bias(q, dq)
+        if f_ext is not None:
+            generalised -= f_ext
+        return ACTUATION_INVERSE @ generalised
+
+    def point_jacobian(self, q, height_m: float) -> np.ndarray:
+        """Jacobian (2 x 4) of the material point of the rods at ``height_m`` above the pivot.
+
+        The point is on rod 1 if it is below rod 1's top, else on rod 2; it belongs to the rod, not to the
+        sliding mass, so a force there does no work on ``d1``, ``d2``.
+        """
+        theta1, theta2 = q[0], q[1]
+        l1 = self.params.l1_m
+        n1 = (math.cos(theta1), -math.sin(theta1))
+        top = l1 * math.cos(theta1)
+        if height_m <= top:
+            s = height_m / math.cos(theta1)
+            return np.array([[s * n1[0], 0.0, 0.0, 0.0], [s * n1[1], 0.0, 0.0, 0.0]])
+        s = (height_m - top) / math.cos(theta2)
+        n2 = (math.cos(theta2), -math.sin(theta2))
+        return np.array([[l1 * n1[0], s * n2[0], 0.0, 0.0], [l1 * n1[1], s * n2[1], 0.0, 0.0]])
+
+    def push_forces(self, q, force_n: float, height_m: float) -> np.ndarray:
+        """Generalised forces of a horizontal force ``force_n`` (N) at ``height_m`` above the pivot."""
+        return self.point_jacobian(q, height_m)[0] * force_n
+
+    # --- kinematics and derived quantities -------------------------------------------------------------------
+
+    def positions(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Mass positions p1, p2 (horizontal, vertical; m) relative to the pivot."""
+        theta1, theta2, d1, d2 = q
+        l1 = self.params.l1_m
+        u1 = np.array([math.sin(theta1), math.cos(theta1)])
+        u2 = np.array([math.sin(theta2), math.cos(theta2)])
+        return d1 * u1, l1 * u1 + d2 * u2
+
+    def jacobians(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians (2 x 4) of the two mass positions."""
+        theta1, theta2, d1, d2 = q
+        l1 = self.params.l1_m
+        u1, n1 = (math.sin(theta1), math.cos(theta1)), (math.cos(theta1), -math.sin(theta1))
+        u2, n2 = (math.sin(theta2), math.cos(theta2)), (math.cos(theta2), -math.sin(theta2))
+        j1 = np.array([[d1 * n1[0], 0.0, u1[0], 0.0], [d1 * n1[1], 0.0, u1[1], 0.0]])
+        j2 = np.array([[l1 * n1[0], d2 * n2[0], 0.0, u2[0]], [l1 * n1[1], d2 * n2[1], 0.0, u2[1]]])
+        return j1, j2
+
+    def com(self, q) -> np.ndarray:
+        """Total CoM (horizontal, vertical; m) relative to the pivot."""
+        p1, p2 = self.positions(q)
+        return (self.params.m1_kg * p1 + self.params.m2_kg * p2) / self.params.total_mass_kg
+
+    def accelerations(self, q, dq, ddq) -> tuple[np.ndarray, np.ndarray]:
+        """Mass accelerations p̈1, p̈2 (m/s²)."""
+        theta1, theta2, d1, d2 = q
+        w1, w2, v1, v2 = dq
+        l1 = self.params.l1_m
+        u1, n1 = np.array([math.sin(theta1), math.cos(theta1)]), np.array([math.cos(theta1), -math.sin(theta1)])
+        u2, n2 = np.array([math.sin(theta2), math.cos(theta2)]), np.array([math.cos(theta2), -math.sin(theta2)])
+        j1, j2 = self.jacobians(q)
+        drift1 = 2 * v1 * w1 * n1 - d1 * w1 * w1 * u1
+        drift2 = -l1 * w1 * w1 * u1 + 2 * v2 * w2 * n2 - d2 * w2 * w2 * u2
+        return j1 @ ddq + drift1, j2 @ ddq + drift2
+
+    def ground_reaction(self, q, dq, ddq, external_force_n: float = 0.0) -> np.ndarray:
+        """Ground reaction force (horizontal, vertical; N) that the motion needs, with a horizontal push."""
+        p = self.params
+        a1, a2 = self.accelerations(q, dq, ddq)
+        total = p.m1_kg * a1 + p.m2_kg * a2
+        return np.array([total[0] - external_force_n, total[1] + p.total_mass_kg * p.gravity_m_s2])
+
+    def cop(self, q, dq, ddq, u=None, push_force_n: float = 0.0, push_height_m: float = 0.0) -> float:
+        """Horizontal centre of pressure (m, relative to the pivot) that the motion implies on the ground.
+
+        The feet are massless: the moment balance of a foot about the ankle, ``ankle_height_m`` above the
+        ground, gives ``p = -(τ1 + h_a R_h) / R_z`` with ``R`` the ground reaction (:meth:`ground_reaction`).
+        ``u`` defaults to :meth:`inverse_dynamics` of the motion under the push, which fixes τ1.
+        """
+        if u is None:
+            push = self.push_forces(q, push_force_n, push_height_m) if push_force_n else None
+            u = self.inverse_dynamics(q, dq, ddq, push)
+        reaction = self.ground_reaction(q, dq, ddq, push_force_n)
+        return -(u[0] + self.params.ankle_height_m * reaction[0]) / reaction[1]
+
+    def energy(self, q, dq) -> float:
+        """Kinetic plus potential energy (J), potential zero at the pivot height."""
+        p = self.params
+        dq = np.asarray(dq, dtype=float)
+        kinetic = 0.5 * dq @ self.mass_matrix(q) @ dq
+        p1, p2 = self.positions(q)
+        return float(kinetic + p.gravity_m_s2 * (p.m1_kg * p1[1] + p.m2_kg * p2[1]))
+
+    # --- linearisation ---------------------------------------------------------------------------------------
+
+    def _mass_matrix_derivatives(self, q) -> np.ndarray:
+        """∂M/∂q_k stacked as (4, 4, 4): index k first."""
+        p = self.params
+        theta1, theta2, d1, d2 = q
+        m1, m2, l1 = p.m1_kg, p.m2_kg, p.l1_m
+        c, s = math.cos(theta1 - theta2), math.sin(theta1 - theta2)
+        dm = np.zeros((4, 4, 4))
+        for k, (dm12, dm14) in enumerate(((-m2 * l1 * d2 * s, -m2 * l1 * c), (m2 * l1 * d2 * s, m2 * l1 * c))):
+            dm[k, 0, 1] = dm[k, 1, 0] = dm12
+            dm[k, 0, 3] = dm[k, 3, 0] = dm14
+        dm[2, 0, 0] = 2 * m1 * d1
+        dm[3, 0, 1] = dm[3, 1, 0] = m2 * l1 * c
+        dm[3, 1, 1] = 2 * m2 * d2
+        return dm
+
+    def bias_derivatives(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """Closed-form ∂b/∂q and ∂b/∂q̇ (4 x 4 each)."""
+        p = self.params
+        theta1, theta2, d1, d2 = q
+        w1, w2, v1, v2 = dq
+        m1, m2, l1, g = p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2
+        c, s = math.cos(theta1 - theta2), math.sin(theta1 - theta2)
+        sin1, cos1, sin2, cos2 = math.sin(theta1), math.cos(theta1), math.sin(theta2), math.cos(theta2)
+        db_dq = np.array([
+            [m2 * l1 * (-2 * v2 * w2 * s + d2 * w2 * w2 * c) - g * (m1 * d1 + m2 * l1) * cos1,
+             m2 * l1 * (2 * v2 * w2 * s - d2 * w2 * w2 * c),
+             2 * m1 * v1 * w1 - g * m1 * sin1,
+             m2 * l1 * w2 * w2 * s],
+            [-m2 * d2 * l1 * w1 * w1 * c,
+             m2 * d2 * l1 * w1 * w1 * c - g * m2 * d2 * cos2,
+             0.0,
+             m2 * (2 * v2 * w2 - l1 * w1 * w1 * s) - g * m2 * sin2],
+            [-g * m1 * sin1, 0.0, -m1 * w1 * w1, 0.0],
+            [m2 * l1 * w1 * w1 * s, -m2 * l1 * w1 * w1 * s - g * m2 * sin2, 0.0, -m2 * w2 * w2],
+        ])  # fmt: skip
+        db_ddq = np.array([
+            [2 * m1 * d1 * v1, 2 * m2 * l1 * (v2 * c + d2 * w2 * s), 2 * m1 * d1 * w1, 2 * m2 * l1 * w2 * c],
+            [-2 * m2 * d2 * l1 * w1 * s, 2 * m2 * d2 * v2, 0.0, 2 * m2 * d2 * w2],
+            [-2 * m1 * d1 * w1, 0.0, 0.0, 0.0],
+            [-2 * m2 * l1 * w1 * c, -2 * m2 * d2 * w2, 0.0, 0.0],
+        ])  # fmt: skip
+        return db_dq, db_ddq
+
+    def linearize(self, q, dq, u) -> tuple[np.ndarray, np.ndarray]:
+        r"""Continuous-time Jacobians of :math:`\dot x = f(x, u)`, :math:`x = (q, \dot q)`, at ``(q, dq, u)``.
+
+        .. math:: \partial \ddot q / \partial q_k = -M^{-1} (\partial_k M \, \ddot q + \partial_k b), \quad
+                  \partial \ddot q / \partial \dot q = -M^{-1} \partial_{\dot q} b, \quad
+                  \partial \ddot q / \partial u = M^{-1} S.
+
+        Returns ``(A, B)`` of shapes (8, 8) and (8, 4).
+        """
+        mass = self.mass_matrix(q)
+        ddq = np.linalg.solve(mass, ACTUATION @ np.asarray(u, dtype=float) - self.bias(q, dq))
+        db_dq, db_ddq = self.bias_derivatives(q, dq)
+        dm = self._mass_matrix_derivatives(q)
+        dm_ddq = np.einsum("kij,j->ik", dm, ddq)
+        a = np.zeros((8, 8))
+        a[:4, 4:] = np.eye(4)
+        a[4:, :4] = -np.linalg.solve(mass, dm_ddq + db_dq)
+        a[4:, 4:] = -np.linalg.solve(mass, db_ddq)
+        b = np.zeros((8, 4))
+        b[4:] = np.linalg.solve(mass, ACTUATION)
+        return a, b
+
+    def discretize(self, q, dq, u, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact zero-order-hold discretisation ``x+ = Ad x + Bd u`` of :meth:`linearize` over ``dt_s``."""
+        return zero_order_hold(*self.linearize(q, dq, u), dt_s)
+
+
+def zero_order_hold(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(Ad, Bd) = (e^{A dt}, ∫ e^{A s} ds B)`` from one matrix exponential of the augmented system."""
+    n, m = b.shape
+    augmented = np.zeros((n + m, n + m))
+    augmented[:n, :n] = a
+    augmented[:n, n:] = b
+    exponential = scipy.linalg.expm(augmented * dt_s)
+    return exponential[:n, :n], exponential[:n, n:]
