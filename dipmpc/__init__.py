@@ -1,5 +1,6 @@
 """dipmpc: model-predictive balance control of humanoids through the reconfigurable double inverted pendulum."""
 
+from .analysis import MotionIndicators, configuration_indicators, motion_indicators, pearson_rho
 from .errors import ConfigurationError, DipmpcError, RobotDescriptionError, UnknownRobotError
 from .humanoid import PLANES, Humanoid, load_robot
 from .mapping import PendulumState, PlanarState
@@ -14,6 +15,7 @@ __all__ = [
     "DipmpcError",
     "Humanoid",
     "LegConfig",
+    "MotionIndicators",
     "PLANES",
     "PendulumParameters",
     "PendulumState",
@@ -24,6 +26,9 @@ __all__ = [
     "RobotDescriptionError",
     "UnknownRobotError",
     "available_robots",
+    "configuration_indicators",
     "load_robot",
+    "motion_indicators",
+    "pearson_rho",
     "planar_limits",
 ]

@@ -100,7 +100,43 @@ def _command_pendulum(args) -> int:
     return 0
 
 
-COMMANDS: list[Callable] = [_add_robots, _add_pendulum]
+def _add_analyze(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "analyze", help="the paper's reconfiguration indicators (Table 1, Fig. 4-7) on a DeepMimic mocap clip"
+    )
+    parser.add_argument("clip", help="clip name (walk, run, or any humanoid3d_<name> of pybullet_data) or clip file")
+    parser.add_argument("--arms", choices=("free", "tied"), help="arms as recorded or held at neutral (default: both)")
+    parser.add_argument("--plane", choices=("sagittal", "frontal"), default="sagittal", help="plane of the rods")
+    parser.add_argument("--out", help="also write the paper's figures 4-7 as PNG files into this folder")
+    parser.add_argument("--json", action="store_true", help="print the result rows as JSON instead of a table")
+    parser.set_defaults(run=_command_analyze)
+
+
+def _command_analyze(args) -> int:
+    import textwrap
+
+    from .analysis import paper
+
+    motions, rows = paper.analyse(paper.conditions_for(args.clip, args.arms), plane=args.plane)
+    paths = []
+    if args.out:
+        from .analysis.figures import write_figures
+
+        natural = next((label for label, row in zip(motions, rows) if row["arms"] == "free"), None)
+        paths = write_figures(motions, args.out, lean_and_k=natural)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(paper.format_table(rows))
+    print("\nWhere and why these differ from the paper:")
+    for note in paper.explain_differences(rows):
+        print(textwrap.fill(note, 116, initial_indent="- ", subsequent_indent="  "))
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
+COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,47 @@
+"""The paper's analysis (Table 1, section 3.4, Fig. 4-7) reproduced on DeepMimic's walk and run clips.
+
+Each clip is played on DeepMimic's humanoid (``dipmpc.mocap``) with the arms as recorded (``free``) and held at
+neutral (``tied``); the indicators (``dipmpc.analysis``) are printed beside the paper's values, with where and why
+they differ, and the four figures are written as PNG. Needs pybullet (``pip install -e .[mocap]``).
+
+    python benchmarks/paper_reproduction.py [--out results/paper] [--json FILE] [--plane sagittal|frontal]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+from pathlib import Path
+
+from tqdm import tqdm
+
+from dipmpc.analysis import paper
+from dipmpc.analysis.figures import write_figures
+from dipmpc.atomic import write_json_atomic
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("results/paper"), help="folder for the four PNG figures")
+    parser.add_argument("--json", type=Path, help="write the rows to this JSON file")
+    parser.add_argument("--plane", choices=("sagittal", "frontal"), default="sagittal", help="plane of the rods")
+    args = parser.parse_args(argv)
+    motions, rows = paper.analyse(
+        paper.PAPER_CONDITIONS, plane=args.plane, progress=lambda items: tqdm(items, desc="clips", leave=False)
+    )
+    print(paper.format_table(rows))
+    print("\nWhere and why these differ from the paper:")
+    for note in paper.explain_differences(rows):
+        print(textwrap.fill(note, 116, initial_indent="- ", subsequent_indent="  "))
+    natural_gait = paper.movement_label("walk", "free")
+    for path in write_figures(motions, args.out, lean_and_k=natural_gait):
+        print(f"wrote {path}")
+    if args.json:
+        write_json_atomic(args.json, rows)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
