@@ -3,6 +3,7 @@
 from .analysis import MotionIndicators, configuration_indicators, motion_indicators, pearson_rho
 from .errors import ConfigurationError, DipmpcError, RobotDescriptionError, UnknownRobotError
 from .humanoid import PLANES, Humanoid, load_robot
+from .ik import FeedForward, IKResult, IKStatus, IKWeights, WholeBodyIK
 from .mapping import PendulumState, PlanarState
 from .limits import PlanarLimits, planar_limits
 from .pendulum import PendulumParameters, ReconfigurablePendulum
@@ -13,7 +14,11 @@ __version__ = "0.1.0"
 __all__ = [
     "ConfigurationError",
     "DipmpcError",
+    "FeedForward",
     "Humanoid",
+    "IKResult",
+    "IKStatus",
+    "IKWeights",
     "LegConfig",
     "MotionIndicators",
     "PLANES",
@@ -25,6 +30,7 @@ __all__ = [
     "ReconfigurablePendulum",
     "RobotDescriptionError",
     "UnknownRobotError",
+    "WholeBodyIK",
     "available_robots",
     "configuration_indicators",
     "load_robot",

@@ -136,7 +136,38 @@ def _command_analyze(args) -> int:
     return 0
 
 
-COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze]
+def _add_reach(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "reach", help="measure with whole-body IK sweeps the pendulum ranges a robot can hold (k1, k2, leans)"
+    )
+    parser.add_argument("robot", help="configured robot name, robot config (.toml) or URDF path")
+    parser.add_argument("--write", action="store_true", help="write the ranges into the robot's configuration")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.set_defaults(run=_command_reach)
+
+
+def _command_reach(args) -> int:
+    from pathlib import Path
+
+    from . import load_robot
+    from .reach import format_report, measure_reach, write_reach
+
+    robot = load_robot(args.robot)
+    source = Path(robot.config.source)
+    if args.write and source.suffix != ".toml":
+        raise DipmpcError(
+            f"--write needs a robot configuration file, but {robot.name} was {robot.config.source}; "
+            "write one (see robots/talos.toml) and pass its path"
+        )
+    report = measure_reach(robot)
+    print(json.dumps(report.as_dict(), indent=2) if args.json else format_report(report))
+    if args.write:
+        write_reach(source, report)
+        print(f"wrote the [reach.*] tables of {source}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze, _add_reach]
 
 
 def build_parser() -> argparse.ArgumentParser:

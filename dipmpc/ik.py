@@ -1,0 +1,527 @@
+r"""Whole-body inverse kinematics that realises the pendulum's sub-CoM references on the robot (DESIGN §3).
+
+One quadratic program per control tick. Its variables are the joint displacements over the tick,
+:math:`\Delta q_j = \dot q_j \Delta t` (the joint velocities times the tick); the free-flyer's displacement is not a
+variable but follows from the left foot staying put. With :math:`J = [B\; Q]` split into base and joint columns
+and the left sole's constraint :math:`B_L \Delta q_b + Q_L \Delta q_j = e_L`,
+
+.. math::
+
+    \Delta q_b = B_L^{-1} (e_L - Q_L \Delta q_j), \qquad
+    J \Delta q = \underbrace{(Q - B B_L^{-1} Q_L)}_{\tilde J} \Delta q_j + B B_L^{-1} e_L
+
+(:math:`B_L` is the adjoint of the base-to-sole transform, always invertible). The QP is then
+
+.. math::
+
+    \min_{\Delta q_j}\; \tfrac12 \sum_{i} w_i \lVert \tilde J_i \Delta q_j - \tilde r_i \rVert^2
+        + \tfrac12 w_p \lVert \Delta q_j - (q_0 \ominus q)_j \rVert^2 + \tfrac12 \mu \lVert \Delta q_j \rVert^2
+
+    \text{s.t.}\quad \tilde J_R \Delta q_j = \tilde e_R, \qquad \Delta q_{\min} \le \Delta q_j \le \Delta q_{\max}
+
+- soft tasks *i*: lower-body CoM, upper-body CoM (3 rows each, m) and trunk orientation (3 rows, rad), each asking
+  to close its whole error in one tick, ``r = target - current + target_velocity·Δt``;
+- ``q0`` is the standing posture, μ a Levenberg-Marquardt damping (see :class:`IKWeights`);
+- the equality keeps the right sole in place relative to the left one; with the base equation both soles are
+  hard. The soles' errors ``e`` (``log6`` of the sole placement relative to its reference) are fed back, so the
+  second-order drift of a linear step is removed on the next tick;
+- the box merges the joint position limits (``q + Δq`` stays inside) and the URDF velocity limits
+  (``|Δq| <= v_max Δt``).
+
+ProxQP's dense backend solves it; its workspace is built once, then updated and warm-started from the previous
+tick's solution every tick. With the arms tied the arm joints are not variables at all, so they keep their angles
+exactly.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import proxsuite
+
+from .errors import ConfigurationError
+from .humanoid import Humanoid
+
+
+@dataclass(frozen=True)
+class IKWeights:
+    r"""Weights of the soft tasks, in the cost :math:`\tfrac12 \sum w \lVert \text{error} \rVert^2`.
+
+    The defaults rank the tasks: a 1 mm sub-CoM error costs as much as a 0.1 rad trunk-orientation error, or a
+    1 rad posture deviation of every joint. The CoM tasks therefore win wherever the robot has the joints to
+    realise them, and the trunk and posture only choose among the ways of doing so.
+
+    Attributes:
+        lower_com_per_m2: Lower-body CoM task, 1/m².
+        upper_com_per_m2: Upper-body CoM task, 1/m².
+        trunk_per_rad2: Trunk orientation task, 1/rad².
+        posture_per_rad2: Pull of every joint toward the standing posture, 1/rad² (1/m² for prismatic joints). It
+            also keeps the QP strictly convex.
+        lm_damping_per_rad2: Levenberg-Marquardt damping, 1/rad² per unit of task cost: every variable is damped by
+            :math:`\mu = \lambda \sum_i w_i \lVert e_i \rVert^2`. It caps the step along nearly singular
+            directions at about :math:`1 / (2 \sqrt{\lambda})` rad (0.16 rad by default) while a target is far or
+            unreachable, and vanishes as the errors do. Being a damping of the step, not a pull, it does not move
+            the converged posture.
+    """
+
+    lower_com_per_m2: float = 1e6
+    upper_com_per_m2: float = 1e6
+    trunk_per_rad2: float = 1e2
+    posture_per_rad2: float = 1.0
+    lm_damping_per_rad2: float = 10.0
+
+    def __post_init__(self):
+        for name in ("lower_com_per_m2", "upper_com_per_m2", "trunk_per_rad2", "posture_per_rad2"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"IKWeights.{name} must be a positive finite number, got {value!r}")
+        if not (math.isfinite(self.lm_damping_per_rad2) and self.lm_damping_per_rad2 >= 0.0):
+            raise ValueError(f"IKWeights.lm_damping_per_rad2 must be >= 0, got {self.lm_damping_per_rad2!r}")
+
+
+class IKStatus(str, enum.Enum):
+    """How a tick of :class:`WholeBodyIK` ended."""
+
+    SOLVED = "solved"
+    """The QP was solved: ``q_ref`` realises the targets at best within the limits (see the residuals)."""
+    MAX_ITERATIONS = "max_iterations"
+    """The solver stopped at its iteration limit; its last iterate, clipped to the limits, is used."""
+    FAILED = "failed"
+    """The solver found no solution (e.g. the feet constraints clash with the joint limits): ``q_ref = q``,
+    ``v_ref = 0``."""
+    INVALID_INPUT = "invalid_input"
+    """A NaN or infinite configuration or target: ``v_ref = 0`` and ``q_ref = q``, or the last good ``q_ref`` when
+    ``q`` itself is not finite."""
+
+
+@dataclass(slots=True)
+class IKResult:
+    """The answer of one tick of :class:`WholeBodyIK`.
+
+    Attributes:
+        q_ref: Configuration reference at the end of the tick (nq, Pinocchio order).
+        v_ref: Velocity reference (nv: base twist in the base frame, m/s and rad/s; then joints, rad/s).
+        lower_com_residual_m, upper_com_residual_m: What the step leaves of each sub-CoM error, target minus
+            reached, to first order (3, m, world frame). Near zero when the target is reachable; for an
+            unreachable target it is the distance the IK could not close.
+        trunk_residual_rad: The same for the trunk orientation (3, rad, rotation vector in the trunk frame).
+        foot_error_m: Larger translation error of the two soles from their reference placements at the input ``q``
+            (m, the translation of ``log6``: the distance, to first order).
+        status: See :class:`IKStatus`.
+        iterations: ProxQP iterations.
+        solve_time_us: Wall time of the whole tick (kinematics, QP, integration), µs.
+    """
+
+    q_ref: np.ndarray
+    v_ref: np.ndarray
+    lower_com_residual_m: np.ndarray
+    upper_com_residual_m: np.ndarray
+    trunk_residual_rad: np.ndarray
+    foot_error_m: float
+    status: IKStatus
+    iterations: int
+    solve_time_us: float
+
+    @property
+    def com_residual_m(self) -> float:
+        """The larger of the two sub-CoM residual norms (m)."""
+        return max(float(np.linalg.norm(self.lower_com_residual_m)), float(np.linalg.norm(self.upper_com_residual_m)))
+
+
+@dataclass(frozen=True, slots=True)
+class FeedForward:
+    """Joint torques that hold the robot's weight (and velocity-product forces) with both feet on the ground.
+
+    Attributes:
+        tau_Nm: Torques of the actuated joints (nv - 6, in the order of ``v[6:]``), N·m or N.
+        left_wrench, right_wrench: Contact wrenches the ground applies at each sole frame's origin, axes aligned
+            with the world: force (N) then moment (N·m).
+        left_share: Fraction of the weight carried by the left foot, from the CoM's position between the feet.
+    """
+
+    tau_Nm: np.ndarray
+    left_wrench: np.ndarray
+    right_wrench: np.ndarray
+    left_share: float
+
+
+MAX_INNER_ITERATIONS = 30
+"""Cap of ProxQP's inner iterations per outer one; a tick usually needs 1-10 iterations in all."""
+
+_SOLVER_STATUS = {
+    proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: IKStatus.SOLVED,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: IKStatus.MAX_ITERATIONS,
+}
+
+
+class WholeBodyIK:
+    """Differential whole-body IK: both feet fixed, sub-CoM, trunk and posture tasks, joint limits.
+
+    Args:
+        robot: The humanoid.
+        arms_tied: Lock the arm joints (the subtrees of ``config.arm_root_joints``) at their current angles
+            relative to the trunk, the paper's "arms tied to the body" condition.
+        dt_s: Duration of one tick (s): ``q_ref = q ⊕ v_ref·dt_s``; it turns velocity limits into step limits.
+        weights: Weights of the soft tasks (:class:`IKWeights`).
+        trunk_link: Link whose orientation the trunk task holds. By default the link where the upper body branches
+            into the arms and the head (TALOS ``torso_2_link``, G1 ``torso_link``, iCub ``chest``).
+        eps_abs: ProxQP's absolute accuracy, on the equality residual (m, rad per tick) and on the dual residual
+            (cost units). With the default weights the dual residual cannot go much below 1e-8 (rounding of a
+            Hessian scaled by 1e6); 1e-7 leaves at most 1e-7 rad per tick of error along the least-weighted
+            directions, and in practice the soles' equality holds to 1e-10 m.
+        max_iterations: ProxQP's limit of outer (augmented-Lagrangian) iterations per tick; each one's inner
+            Newton iterations are capped at :data:`MAX_INNER_ITERATIONS`.
+
+    The soles' reference placements and the trunk's reference orientation are taken from the standing posture;
+    :meth:`reset` takes them from another configuration.
+    """
+
+    def __init__(
+        self,
+        robot: Humanoid,
+        arms_tied: bool = False,
+        dt_s: float = 1e-3,
+        weights: IKWeights | None = None,
+        trunk_link: str | None = None,
+        eps_abs: float = 1e-7,
+        max_iterations: int = 100,
+    ):
+        if not (math.isfinite(dt_s) and dt_s > 0.0):
+            raise ValueError(f"dt_s must be a positive duration in seconds, got {dt_s!r}")
+        self.robot = robot
+        self.arms_tied = bool(arms_tied)
+        self.dt_s = float(dt_s)
+        self.weights = IKWeights() if weights is None else weights
+        model = robot.model
+        self._model = model
+        self._data = model.createData()
+        self._feedforward_data = model.createData()
+        self._nq, self._nv = model.nq, model.nv
+        self.trunk_frame_id = _trunk_frame_id(robot, trunk_link)
+        self.trunk_link = model.frames[self.trunk_frame_id].name
+
+        locked = set(robot.arm_v_indices.tolist()) if self.arms_tied else set()
+        self.free_v_indices = np.array([i for i in range(6, model.nv) if i not in locked], dtype=int)
+        n = self.free_v_indices.size
+        # Columns of the QP: the free joints, then the right-hand side (see ``_rows``); a view when all are free.
+        self._columns = slice(6, None) if n == model.nv - 6 else np.append(self.free_v_indices, model.nv)
+        self._joint_step_slice = slice(6, None) if n == model.nv - 6 else self.free_v_indices
+        self._step_bound, free_q_indices, self._lower_position, self._upper_position = _step_limits(
+            model, self.free_v_indices, self.dt_s
+        )
+        self._step_bound_low = -self._step_bound
+        contiguous = np.array_equal(free_q_indices, np.arange(free_q_indices[0], free_q_indices[0] + n))
+        self._free_q_indices = slice(free_q_indices[0], free_q_indices[0] + n) if contiguous else free_q_indices
+        weights = self.weights
+        total_kg, upper_kg, lower_kg = robot.total_mass_kg, robot.upper_mass_kg, robot.lower_mass_kg
+        # lower = (M com - m_u upper) / m_l, and back: com = (m_l lower + m_u upper) / M.
+        self._lower_from_com, self._lower_from_upper = total_kg / lower_kg, upper_kg / lower_kg
+        self._com_from_lower, self._com_from_upper = lower_kg / total_kg, upper_kg / total_kg
+        # Square roots of the task weights, so that the Hessian is WᵀW; the mixing matrix maps the rows (whole CoM,
+        # upper CoM, trunk) onto the weighted tasks (lower CoM, upper CoM, trunk).
+        self._task_sqrt_weights = np.repeat(
+            np.sqrt([weights.lower_com_per_m2, weights.upper_com_per_m2, weights.trunk_per_rad2]), 3
+        )
+        mixing = np.eye(9)
+        mixing[0:3, 0:3] *= self._lower_from_com
+        mixing[0:3, 3:6] = -self._lower_from_upper * np.eye(3)
+        self._task_mixing = self._task_sqrt_weights[:, None] * mixing
+        self._posture_weight = weights.posture_per_rad2
+        self._lm_damping = weights.lm_damping_per_rad2
+        # One matrix holds every linear piece: rows 0-8 the tasks (whole CoM, upper CoM, trunk), 9-14 the left
+        # sole, 15-20 the right sole; columns 0-5 the base, then the joints, and last the rows' desired change.
+        self._rows = np.zeros((21, model.nv + 1))
+        self._step = np.zeros(model.nv)
+        half_length_m = 0.5 * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])
+        self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
+
+        self._eps_abs, self._max_iterations = eps_abs, max_iterations
+        self.reset()
+
+    # --- reference placements ----------------------------------------------------------------------------------
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Take the soles' and the trunk's reference placements from ``q`` (the standing posture by default), and
+        start a new solver workspace (built here, holding ``q``, so that the next tick is as fast as any)."""
+        q = self.robot.q_standing if q is None else self._check_configuration(q)
+        model, data = self._model, self._data
+        pin.framesForwardKinematics(model, data, q)
+        self.sole_references = tuple(data.oMf[f].copy() for f in self.robot.sole_frame_ids)
+        self.trunk_rotation_reference = data.oMf[self.trunk_frame_id].rotation.copy()
+        self._last_q_ref = q.copy()
+        self._new_workspace()
+        # Building the workspace costs a few hundred µs: do it now, holding q, rather than in the first tick.
+        self.solve(q, *self.robot.sub_coms(q))
+
+    def _new_workspace(self) -> None:
+        """A fresh ProxQP workspace, filled by the next tick (``init``) and updated by the ones after."""
+        self._qp = proxsuite.proxqp.dense.QP(self.free_v_indices.size, 6, 0, True)
+        settings = self._qp.settings
+        settings.eps_abs = self._eps_abs
+        settings.eps_rel = 0.0
+        # ProxQP's default inner cap (1500) lets one bad tick run for a second; a tick must end in bounded time.
+        settings.max_iter = self._max_iterations
+        settings.max_iter_in = MAX_INNER_ITERATIONS
+        settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._initialised = False
+
+    # --- one tick ------------------------------------------------------------------------------------------------
+
+    def solve(
+        self,
+        q: np.ndarray,
+        lower_com_m: np.ndarray,
+        upper_com_m: np.ndarray,
+        lower_com_velocity_m_s: np.ndarray | None = None,
+        upper_com_velocity_m_s: np.ndarray | None = None,
+        trunk_rotation: np.ndarray | None = None,
+    ) -> IKResult:
+        """One tick: the configuration and velocity references that move the sub-CoMs to their targets.
+
+        Args:
+            q: Current configuration (nq). Pass the previous ``q_ref`` to integrate the IK open loop, or the
+                measured configuration to close the loop through the robot.
+            lower_com_m, upper_com_m: Targets of the lower- and upper-body CoMs (3, m, world frame), e.g. from
+                :meth:`Humanoid.sub_coms_from_pendulum`.
+            lower_com_velocity_m_s, upper_com_velocity_m_s: Feed-forward velocities of those targets (3, m/s);
+                zero when omitted.
+            trunk_rotation: Target orientation of the trunk link (3 x 3, world frame); the reference from
+                :meth:`reset` when omitted.
+
+        Returns:
+            An :class:`IKResult`. It never holds a NaN: a bad input or a solver failure holds the posture and
+            says so in ``status``.
+        """
+        start = time.perf_counter()
+        q = self._check_configuration(q)
+        lower_target = self._check_vector(lower_com_m, "lower_com_m")
+        upper_target = self._check_vector(upper_com_m, "upper_com_m")
+        # One sum is NaN or infinite when any entry is (or the numbers are absurd): a cheap guard that spares the
+        # solver a hopeless problem and keeps the tick's time bounded.
+        if not math.isfinite(q.sum() + lower_target.sum() + upper_target.sum()):
+            return self._fail(q, lower_target, upper_target, start)
+        model, data, dt, robot, nv = self._model, self._data, self.dt_s, self.robot, self._nv
+        rows = self._rows
+
+        # One pass computes the joint placements, the joint Jacobians and the subtree CoMs and their Jacobians.
+        # Rows 0-2 hold the whole-body CoM, whose change the lower and the upper CoM's fix; the task mixing matrix
+        # turns it into the lower CoM's row later, in one product with the weights.
+        rows[0:3, :nv] = pin.jacobianCenterOfMass(model, data, q, True)
+        rows[3:6, :nv] = pin.getJacobianSubtreeCenterOfMass(model, data, robot.waist_joint_id)
+        upper_com = data.com[robot.waist_joint_id]  # jacobianCenterOfMass leaves subtree CoMs in the world frame
+        upper_change = upper_target - upper_com
+        if upper_com_velocity_m_s is not None:
+            upper_change += dt * self._check_vector(upper_com_velocity_m_s, "upper_com_velocity_m_s")
+        lower_change = lower_target - (self._lower_from_com * data.com[0] - self._lower_from_upper * upper_com)
+        if lower_com_velocity_m_s is not None:
+            lower_change += dt * self._check_vector(lower_com_velocity_m_s, "lower_com_velocity_m_s")
+        rows[0:3, nv] = self._com_from_lower * lower_change + self._com_from_upper * upper_change
+        rows[3:6, nv] = upper_change
+        trunk = pin.updateFramePlacement(model, data, self.trunk_frame_id)
+        rows[6:9, :nv] = pin.getFrameJacobian(model, data, self.trunk_frame_id, pin.LOCAL)[3:]
+        rotation = self.trunk_rotation_reference if trunk_rotation is None else trunk_rotation
+        rows[6:9, nv] = pin.log3(trunk.rotation.T @ rotation)
+        for row, frame, reference in zip((9, 15), robot.sole_frame_ids, self.sole_references):
+            placement = pin.updateFramePlacement(model, data, frame)
+            rows[row : row + 6, :nv] = pin.getFrameJacobian(model, data, frame, pin.LOCAL)
+            rows[row : row + 6, nv] = pin.log6(placement.actInv(reference)).vector
+
+        # Eliminate the base through the left sole (module docstring): B_L⁻¹ is the sole-to-base adjoint. The last
+        # column rides along, so one product reduces the Jacobians and the desired changes together.
+        to_base = data.oMi[1].actInv(data.oMf[robot.sole_frame_ids[0]]).toActionMatrix()
+        augmented = rows[:, self._columns]
+        base = to_base @ augmented[9:15]
+        reduced = augmented - rows[:, :6] @ base
+        weighted = self._task_mixing @ reduced[0:9]
+        tasks, task_targets = weighted[:, :-1], weighted[:, -1]
+        hessian = tasks.T @ tasks
+        hessian.ravel()[:: hessian.shape[0] + 1] += (
+            self._posture_weight + self._lm_damping * float(task_targets @ task_targets)
+        )
+        posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
+        gradient = -(tasks.T @ task_targets) - self._posture_weight * posture_step
+        low, high = self._step_box(q)
+
+        qp = self._qp
+        if self._initialised:
+            qp.update(hessian, gradient, reduced[15:21, :-1], reduced[15:21, -1].copy(), None, None, None, low, high)
+        else:
+            # The first tick after a reset builds the workspace, and its preconditioner, from a real problem.
+            qp.init(hessian, gradient, reduced[15:21, :-1], reduced[15:21, -1].copy(), None, None, None, low, high)
+            self._initialised = True
+        qp.solve()
+        results = qp.results
+        joint_step = results.x
+        status = _SOLVER_STATUS.get(results.info.status, IKStatus.FAILED)
+        if status is IKStatus.FAILED or not math.isfinite(joint_step.sum()):
+            return self._fail(q, lower_target, upper_target, start)
+        # The solver meets the box to its tolerance only; clipping makes the limits exact.
+        joint_step = np.minimum(np.maximum(joint_step, low), high)
+        step = self._step
+        step[:6] = base[:, -1] - base[:, :-1] @ joint_step
+        step[self._joint_step_slice] = joint_step
+        q_ref = pin.integrate(model, q, step)
+        self._last_q_ref = q_ref
+        residuals = (task_targets - tasks @ joint_step) / self._task_sqrt_weights
+        left_sole, right_sole = rows[9:12, nv], rows[15:18, nv]
+        return IKResult(
+            q_ref=q_ref,
+            v_ref=step / dt,
+            lower_com_residual_m=residuals[0:3],
+            upper_com_residual_m=residuals[3:6],
+            trunk_residual_rad=residuals[6:9],
+            foot_error_m=math.sqrt(max(left_sole @ left_sole, right_sole @ right_sole)),
+            status=status,
+            iterations=results.info.iter,
+            solve_time_us=(time.perf_counter() - start) * 1e6,
+        )
+
+    def _step_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the free joints' ``Δq``: velocity limits times ``dt``, intersected with what keeps the joints
+        inside their position limits."""
+        position = q[self._free_q_indices]
+        # Clamping the room to the limits at zero lets a joint found outside its limits stay or move back, never
+        # further out, and keeps Δq = 0 feasible.
+        low = np.maximum(self._step_bound_low, np.minimum(self._lower_position - position, 0.0))
+        high = np.minimum(self._step_bound, np.maximum(self._upper_position - position, 0.0))
+        return low, high
+
+    def _fail(self, q: np.ndarray, lower_target: np.ndarray, upper_target: np.ndarray, start: float) -> IKResult:
+        """The safe answer when no step came out: hold at rest, at ``q`` or, if ``q`` itself is not finite, at the
+        last good reference."""
+        inputs_finite = np.isfinite(q).all() and np.isfinite(lower_target).all() and np.isfinite(upper_target).all()
+        iterations = self._qp.results.info.iter
+        # The solver's warm start may now hold NaNs: the next tick starts from a fresh workspace.
+        self._new_workspace()
+        nothing = np.zeros(3)
+        return IKResult(
+            q_ref=(q if np.isfinite(q).all() else self._last_q_ref).copy(),
+            v_ref=np.zeros(self._nv),
+            lower_com_residual_m=nothing,
+            upper_com_residual_m=nothing,
+            trunk_residual_rad=nothing,
+            foot_error_m=0.0,
+            status=IKStatus.FAILED if inputs_finite else IKStatus.INVALID_INPUT,
+            iterations=iterations,
+            solve_time_us=(time.perf_counter() - start) * 1e6,
+        )
+
+    # --- feed-forward torques ------------------------------------------------------------------------------------
+
+    def feedforward(self, q: np.ndarray, v: np.ndarray | None = None) -> FeedForward:
+        r"""Joint torques and contact wrenches that balance the dynamics at ``(q, v)`` with zero acceleration.
+
+        Solves :math:`\mathrm{rnea}(q, v, 0) = S^T \tau + J_L^T f_L + J_R^T f_R` (``J`` the sole Jacobians with
+        world-aligned axes): the six free-flyer rows fix the total contact wrench, which is shared between the
+        feet as the weighted least-norm solution
+
+        .. math:: f = D A^T (A D A^T)^{-1} b_{\text{base}}, \qquad A = [J_{L,\text{base}}^T\; J_{R,\text{base}}^T],
+            \quad D = \operatorname{diag}(\alpha_L W, (1-\alpha_L) W)
+
+        with :math:`\alpha_L` the position of the CoM's ground projection on the segment from the right to the left
+        sole (clamped to [0, 1]; a foot under no load gets no wrench), and ``W`` weighting moments by the square of
+        the sole's half-length so that a foot takes moments of the size its sole can bear. The actuated rows then
+        give τ.
+
+        Args:
+            q: Configuration (nq), typically the ``q_ref`` of the tick.
+            v: Velocity (nv); zero when omitted (pure gravity compensation).
+
+        Numbers in, numbers out: a non-finite ``q`` or ``v`` gives non-finite torques, so check them first.
+        """
+        q = self._check_configuration(q)
+        model, data = self._model, self._feedforward_data
+        velocity = np.zeros(self._nv) if v is None else np.asarray(v, dtype=float)
+        if velocity.shape != (self._nv,):
+            raise ValueError(f"v must have shape ({self._nv},) for {self.robot.name}, got {velocity.shape}")
+        dynamics = pin.rnea(model, data, q, velocity, np.zeros(self._nv)).copy()
+        pin.jacobianCenterOfMass(model, data, q, False)
+        left_frame, right_frame = self.robot.sole_frame_ids
+        left = pin.updateFramePlacement(model, data, left_frame).translation
+        right = pin.updateFramePlacement(model, data, right_frame).translation
+        left_jacobian = pin.getFrameJacobian(model, data, left_frame, pin.LOCAL_WORLD_ALIGNED)
+        right_jacobian = pin.getFrameJacobian(model, data, right_frame, pin.LOCAL_WORLD_ALIGNED)
+        across = (left - right)[:2]
+        share = float(np.clip(np.dot(data.com[0][:2] - right[:2], across) / np.dot(across, across), 0.0, 1.0))
+        base = np.hstack((left_jacobian[:, :6].T, right_jacobian[:, :6].T))
+        weighting = np.concatenate((share * self._wrench_scale, (1.0 - share) * self._wrench_scale))
+        weighted_base = base * weighting
+        wrenches = weighting * (base.T @ np.linalg.solve(weighted_base @ base.T, dynamics[:6]))
+        tau = dynamics[6:] - left_jacobian[:, 6:].T @ wrenches[:6] - right_jacobian[:, 6:].T @ wrenches[6:]
+        return FeedForward(tau_Nm=tau, left_wrench=wrenches[:6], right_wrench=wrenches[6:], left_share=share)
+
+    # --- input checks --------------------------------------------------------------------------------------------
+
+    def _check_configuration(self, q) -> np.ndarray:
+        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self._nq,):
+            return q  # the robot loop's fast path
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._nq,):
+            raise ValueError(f"q must have shape ({self._nq},) for {self.robot.name}, got {q.shape}")
+        return q
+
+    @staticmethod
+    def _check_vector(x, name: str) -> np.ndarray:
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (3,):
+            return x
+        x = np.asarray(x, dtype=float)
+        if x.shape != (3,):
+            raise ValueError(f"{name} must be a 3-vector (m or m/s, world frame), got shape {x.shape}")
+        return x
+
+
+def _trunk_frame_id(robot: Humanoid, trunk_link: str | None) -> int:
+    """The frame of ``trunk_link``, or of the link where the arms and the head branch off the upper body."""
+    model = robot.model
+    if trunk_link is not None:
+        if not model.existBodyName(trunk_link):
+            bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+            raise ConfigurationError(
+                f"trunk_link {trunk_link!r} is not a link of {robot.name}; pick one of the upper body's links, "
+                f"e.g. {', '.join(bodies[-8:])}"
+            )
+        return model.getBodyId(trunk_link)
+    head_joint = model.frames[model.getBodyId(robot.config.head_link)].parentJoint
+    branches = [model.parents[model.getJointId(root)] for root in robot.config.arm_root_joints] + [head_joint]
+
+    def chain(joint: int) -> list[int]:
+        joints = []
+        while joint > 0:
+            joints.append(joint)
+            joint = model.parents[joint]
+        return joints
+
+    common = set(chain(branches[0])).intersection(*map(chain, branches[1:]))
+    # The deepest common joint that still lies in the upper body; the waist itself when nothing is deeper.
+    upper = set(robot.subtree_joint_ids(robot.waist_joint_id))
+    trunk_joint = max((j for j in common if j in upper), key=lambda j: len(chain(j)), default=robot.waist_joint_id)
+    for frame_id, frame in enumerate(model.frames):
+        if frame.type == pin.FrameType.BODY and frame.parentJoint == trunk_joint:
+            return frame_id
+    raise ConfigurationError(f"{robot.name}: the trunk joint {model.names[trunk_joint]!r} carries no link")
+
+
+def _step_limits(model: pin.Model, free_v_indices: np.ndarray, dt_s: float):
+    """Per-tick step bounds of the free joints: ``(|Δq| bound, q index, lower and upper position limit)`` each.
+
+    A URDF velocity limit of zero or less means "not given" (urdfdom's default), not "locked": no bound. Only
+    one-dof joints have position limits; the others (continuous, spherical) get ±inf, which makes their q index,
+    here 0, irrelevant.
+    """
+    bound = np.full(free_v_indices.size, np.inf)
+    q_indices = np.zeros(free_v_indices.size, dtype=int)
+    lower, upper = np.full(free_v_indices.size, -np.inf), np.full(free_v_indices.size, np.inf)
+    for column, v_index in enumerate(free_v_indices):
+        limit = model.velocityLimit[v_index]
+        if limit > 0.0 and math.isfinite(limit):
+            bound[column] = limit * dt_s
+        joint = next(j for j in range(1, model.njoints) if model.idx_vs[j] <= v_index < model.idx_vs[j] + model.nvs[j])
+        if model.nqs[joint] == 1 and model.nvs[joint] == 1:
+            q_index = q_indices[column] = model.idx_qs[joint]
+            lower[column], upper[column] = model.lowerPositionLimit[q_index], model.upperPositionLimit[q_index]
+    return bound, q_indices, lower, upper

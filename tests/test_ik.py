@@ -1,0 +1,227 @@
+"""Whole-body IK: reachable targets reached with the feet fixed and the limits kept; unreachable ones best effort;
+tied arms untouched; feed-forward torques that balance the dynamics (DESIGN §3)."""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import cached_robot, random_configuration
+
+from dipmpc.errors import ConfigurationError
+from dipmpc.ik import IKStatus, IKWeights, WholeBodyIK
+
+SETTLE_DT_S = 0.01  # long ticks: the IK settles in fewer of them
+
+
+def leaned_targets(robot, theta1_deg=2.0, hip_deg=-6.0, k2_change=0.03, frontal_deg=1.0):
+    """Sub-CoM targets of a pendulum state near standing: rod 1 leaned forward and left, rod 2 bent back."""
+    state = robot.pendulum_state(robot.q_standing)
+    sagittal, frontal = state.sagittal, state.frontal
+    theta1 = sagittal.theta1_rad + math.radians(theta1_deg)
+    theta2 = theta1 + sagittal.hip_angle_rad + math.radians(hip_deg)
+    sagittal = sagittal.with_coordinates((theta1, theta2, sagittal.d1_m, sagittal.d2_m + k2_change * sagittal.l2_m))
+    theta1 = frontal.theta1_rad + math.radians(frontal_deg)
+    frontal = frontal.with_coordinates((theta1, theta1 + frontal.hip_angle_rad, frontal.d1_m, frontal.d2_m))
+    return robot.sub_coms_from_pendulum(sagittal, frontal)
+
+
+def run(ik, q, lower, upper, ticks, on_tick=None):
+    for _ in range(ticks):
+        result = ik.solve(q, lower, upper)
+        if on_tick is not None:
+            on_tick(q, result)
+        q = result.q_ref
+    return q, result
+
+
+def sole_drift_m(robot, q):
+    return max(
+        np.linalg.norm(placement.translation - standing.translation)
+        + np.linalg.norm(pin.log3(standing.rotation.T @ placement.rotation))
+        for placement, standing in zip(robot.sole_placements(q), robot.sole_placements(robot.q_standing))
+    )
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "icub"])
+def test_reachable_targets_are_reached_with_feet_fixed_and_limits_kept(name):
+    robot = cached_robot(name)
+    model = robot.model
+    ik = WholeBodyIK(robot, dt_s=SETTLE_DT_S)
+    lower, upper = leaned_targets(robot)
+    worst = {"limit": 0.0, "speed": 0.0}
+
+    def check(q, result):
+        assert result.status is IKStatus.SOLVED
+        joints = result.q_ref[7:]
+        worst["limit"] = max(
+            worst["limit"], np.max(model.lowerPositionLimit[7:] - joints), np.max(joints - model.upperPositionLimit[7:])
+        )
+        worst["speed"] = max(worst["speed"], np.max(np.abs(result.v_ref[6:]) - model.velocityLimit[6:]))
+
+    q, result = run(ik, robot.q_standing, lower, upper, 200, check)
+    reached_lower, reached_upper = robot.sub_coms(q)
+    assert np.linalg.norm(reached_lower - lower) <= 1e-3
+    assert np.linalg.norm(reached_upper - upper) <= 1e-3
+    # The start is 1-2 cm away: the test means something only if the IK really moved.
+    assert np.linalg.norm(robot.sub_coms(robot.q_standing)[1] - upper) > 0.01
+    assert sole_drift_m(robot, q) <= 1e-6
+    assert worst["limit"] <= 0.0 and worst["speed"] <= 1e-12
+    assert result.com_residual_m <= 1e-3 and np.all(np.isfinite(result.q_ref))
+
+
+def test_a_smooth_reference_is_tracked_at_1khz_with_the_feet_still():
+    robot = cached_robot("talos")
+    ik = WholeBodyIK(robot, dt_s=1e-3)
+    lower0, upper0 = robot.sub_coms(robot.q_standing)
+    q, drift = robot.q_standing, 0.0
+    for tick in range(500):
+        sway = 0.02 * math.sin(2 * math.pi * tick * 1e-3) * np.array([1.0, 0.5, 0.0])
+        result = ik.solve(q, lower0 + 0.5 * sway, upper0 + sway)
+        q = result.q_ref
+        drift = max(drift, sole_drift_m(robot, q))
+        tracking = np.linalg.norm(robot.sub_coms(q)[1] - (upper0 + sway))
+        assert tracking <= 1e-3, tick
+    assert drift <= 1e-6
+
+
+def test_feed_forward_velocity_closes_the_lag_of_a_moving_target():
+    robot = cached_robot("g1")
+    lower0, upper0 = robot.sub_coms(robot.q_standing)
+    velocity = np.array([0.05, 0.0, 0.0])  # m/s
+    lags = []
+    for feed_forward in (None, velocity):
+        ik = WholeBodyIK(robot, dt_s=1e-3)
+        q = robot.q_standing
+        for tick in range(200):
+            target = upper0 + velocity * tick * 1e-3
+            q = ik.solve(q, lower0, target, upper_com_velocity_m_s=feed_forward).q_ref
+        lags.append(np.linalg.norm(robot.sub_coms(q)[1] - (upper0 + velocity * 200 * 1e-3)))
+    # Without feed-forward the IK trails by one tick (50 µm); with it, by much less.
+    assert lags[1] < 0.2 * lags[0]
+
+
+def test_arms_tied_leaves_the_arm_joints_untouched():
+    robot = cached_robot("talos")
+    arms_q = robot.arm_v_indices + 1  # one-dof joints: q index = v index + 1
+    q0 = robot.q_standing.copy()
+    q0[arms_q] += 0.1 * np.sign(robot.model.upperPositionLimit[arms_q] - q0[arms_q])  # arms away from standing
+    free, tied = WholeBodyIK(robot, dt_s=SETTLE_DT_S), WholeBodyIK(robot, arms_tied=True, dt_s=SETTLE_DT_S)
+    lower, upper = leaned_targets(robot)
+    q_tied, result = run(tied, q0, lower, upper, 100)
+    assert np.array_equal(q_tied[arms_q], q0[arms_q])
+    assert np.all(result.v_ref[robot.arm_v_indices] == 0.0)
+    assert sole_drift_m(robot, q_tied) <= 1e-6
+    q_free, _ = run(free, q0, lower, upper, 100)
+    assert np.abs(q_free[arms_q] - q0[arms_q]).max() > 1e-3  # free arms do move (toward standing, and to help)
+
+
+def test_unreachable_targets_give_a_best_effort_and_report_the_residual():
+    robot = cached_robot("g1")
+    model = robot.model
+    ik = WholeBodyIK(robot, dt_s=SETTLE_DT_S)
+    lower, upper = robot.sub_coms(robot.q_standing)
+    lower, upper = lower + [1.0, 0.0, 0.0], upper + [1.0, 0.0, 2.0]  # a metre ahead, two above: out of reach
+    q, result = run(ik, robot.q_standing, lower, upper, 300)
+    assert result.status in (IKStatus.SOLVED, IKStatus.MAX_ITERATIONS)
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(result.v_ref))
+    reached_lower, reached_upper = robot.sub_coms(q)
+    # The residual reported is the error that is left (the step is tiny once the IK has given all it can).
+    assert np.allclose(result.lower_com_residual_m, lower - reached_lower, atol=2e-3)
+    assert np.allclose(result.upper_com_residual_m, upper - reached_upper, atol=2e-3)
+    assert result.com_residual_m > 0.5
+    assert sole_drift_m(robot, q) <= 1e-6
+    assert np.all(q[7:] >= model.lowerPositionLimit[7:]) and np.all(q[7:] <= model.upperPositionLimit[7:])
+
+
+def test_a_joint_found_outside_its_limits_never_moves_further_out():
+    robot = cached_robot("talos")
+    model = robot.model
+    ik = WholeBodyIK(robot)
+    q = robot.q_standing.copy()
+    knee = model.idx_qs[model.getJointId("leg_left_4_joint")]
+    limit = model.lowerPositionLimit[knee]
+    q[knee] = limit - 0.01  # over-stretched
+    ik.reset(q)
+    lower, upper = robot.sub_coms(q)
+    for _ in range(20):
+        # Asking to stand taller pulls the knee straighter still; its limit lets it only bend back.
+        result = ik.solve(q, lower + [0, 0, 0.05], upper + [0, 0, 0.05])
+        assert result.status is IKStatus.SOLVED
+        assert result.q_ref[knee] >= min(q[knee], limit)
+        q = result.q_ref
+    assert q[knee] >= limit
+
+
+def test_non_finite_input_holds_and_the_next_tick_recovers():
+    robot = cached_robot("icub")
+    ik = WholeBodyIK(robot)
+    lower, upper = robot.sub_coms(robot.q_standing)
+    bad = ik.solve(robot.q_standing, lower + [np.nan, 0, 0], upper)
+    assert bad.status is IKStatus.INVALID_INPUT
+    assert np.array_equal(bad.q_ref, robot.q_standing) and not bad.v_ref.any()
+    q_nan = robot.q_standing.copy()
+    q_nan[10] = np.inf
+    held = ik.solve(q_nan, lower, upper)
+    assert held.status is IKStatus.INVALID_INPUT and np.all(np.isfinite(held.q_ref))
+    good = ik.solve(robot.q_standing, lower + [0.005, 0, 0], upper)
+    assert good.status is IKStatus.SOLVED and np.linalg.norm(good.v_ref) > 0
+
+
+def test_wrong_shapes_and_names_raise_clear_errors():
+    robot = cached_robot("g1")
+    ik = WholeBodyIK(robot)
+    lower, upper = robot.sub_coms(robot.q_standing)
+    with pytest.raises(ValueError, match="q must have shape"):
+        ik.solve(robot.q_standing[:-1], lower, upper)
+    with pytest.raises(ValueError, match="lower_com_m must be a 3-vector"):
+        ik.solve(robot.q_standing, lower[:2], upper)
+    with pytest.raises(ConfigurationError, match="not a link of g1"):
+        WholeBodyIK(robot, trunk_link="chest")
+    with pytest.raises(ValueError, match="trunk_per_rad2"):
+        IKWeights(trunk_per_rad2=-1.0)
+
+
+@pytest.mark.parametrize("name, link", [("talos", "torso_2_link"), ("g1", "torso_link"), ("icub", "chest")])
+def test_the_trunk_is_where_arms_and_head_branch_off(name, link):
+    assert WholeBodyIK(cached_robot(name)).trunk_link == link
+
+
+def contact_jacobians(robot, q):
+    model, data = robot.model, robot.model.createData()
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    return [pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED) for f in robot.sole_frame_ids]
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "icub"])
+def test_feed_forward_torques_and_wrenches_balance_the_dynamics(name):
+    robot = cached_robot(name)
+    model, data = robot.model, robot.model.createData()
+    ik = WholeBodyIK(robot)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = random_configuration(robot, rng, spread=0.3)
+        v = rng.normal(0.0, 0.5, model.nv)
+        out = ik.feedforward(q, v)
+        left, right = contact_jacobians(robot, q)
+        generalised = np.concatenate((np.zeros(6), out.tau_Nm)) + left.T @ out.left_wrench + right.T @ out.right_wrench
+        expected = pin.rnea(model, data, q, v, np.zeros(model.nv))
+        assert np.abs(generalised - expected).max() <= 1e-8 * max(1.0, np.abs(expected).max())
+
+
+def test_feed_forward_shares_the_weight_by_where_the_com_is():
+    robot = cached_robot("talos")
+    ik = WholeBodyIK(robot)
+    weight_n = robot.total_mass_kg * 9.81
+    standing = ik.feedforward(robot.q_standing)
+    assert standing.left_wrench[2] + standing.right_wrench[2] == pytest.approx(weight_n, rel=1e-3)
+    assert standing.left_share == pytest.approx(0.5, abs=0.05)
+    # Lean the robot over its left foot with the IK: the left sole takes more.
+    lower, upper = robot.sub_coms(robot.q_standing)
+    q, _ = run(WholeBodyIK(robot, dt_s=SETTLE_DT_S), robot.q_standing, lower + [0, 0.04, 0], upper + [0, 0.06, 0], 100)
+    leaning = ik.feedforward(q)
+    assert leaning.left_share > 0.7
+    assert leaning.left_wrench[2] > 2.0 * leaning.right_wrench[2] > 0.0
+    # The ankles hold the sagittal moment of the standing posture's CoM offset, i.e. the torques are not zero.
+    assert np.abs(standing.tau_Nm).max() > 1.0
