@@ -30,7 +30,12 @@ and the left sole's constraint :math:`B_L \Delta q_b + Q_L \Delta q_j = e_L`,
 
 ProxQP's dense backend solves it; its workspace is built once, then updated and warm-started from the previous
 tick's solution every tick. With the arms tied the arm joints are not variables at all, so they keep their angles
-exactly.
+exactly. In a robot loop::
+
+    ik = WholeBodyIK(robot)                                   # soles held where they are at the standing posture
+    lower, upper = robot.sub_coms_from_pendulum(sagittal_ref, frontal_ref)
+    result = ik.solve(q, lower, upper)                        # result.q_ref, result.v_ref, residuals, status
+    torques = ik.feedforward(result.q_ref).tau_Nm             # gravity and contact feed-forward
 """
 
 from __future__ import annotations
@@ -239,6 +244,9 @@ class WholeBodyIK:
         self._step = np.zeros(model.nv)
         half_length_m = 0.5 * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])
         self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
+        self._contact_base = np.empty((6, 12))  # [J_L,base^T  J_R,base^T]
+        self._contact_weighting = np.empty(12)
+        self._zero_acceleration = np.zeros(model.nv)
 
         self._eps_abs, self._max_iterations = eps_abs, max_iterations
         self.reset()
@@ -301,9 +309,9 @@ class WholeBodyIK:
         q = self._check_configuration(q)
         lower_target = self._check_vector(lower_com_m, "lower_com_m")
         upper_target = self._check_vector(upper_com_m, "upper_com_m")
-        # One sum is NaN or infinite when any entry is (or the numbers are absurd): a cheap guard that spares the
-        # solver a hopeless problem and keeps the tick's time bounded.
-        if not math.isfinite(q.sum() + lower_target.sum() + upper_target.sum()):
+        # One sum of squares is NaN or infinite when any entry is (or the numbers are absurd): a cheap guard that
+        # spares the solver a hopeless problem and keeps the tick's time bounded.
+        if not math.isfinite(q @ q + lower_target @ lower_target + upper_target @ upper_target):
             return self._fail(q, lower_target, upper_target, start)
         model, data, dt, robot, nv = self._model, self._data, self.dt_s, self.robot, self._nv
         rows = self._rows
@@ -358,7 +366,9 @@ class WholeBodyIK:
         results = qp.results
         joint_step = results.x
         status = _SOLVER_STATUS.get(results.info.status, IKStatus.FAILED)
-        if status is IKStatus.FAILED or not math.isfinite(joint_step.sum()):
+        # A solved problem has a finite solution; an interrupted one may not.
+        interrupted = status is IKStatus.MAX_ITERATIONS
+        if status is IKStatus.FAILED or (interrupted and not math.isfinite(joint_step @ joint_step)):
             return self._fail(q, lower_target, upper_target, start)
         # The solver meets the box to its tolerance only; clipping makes the limits exact.
         joint_step = np.minimum(np.maximum(joint_step, low), high)
@@ -436,22 +446,28 @@ class WholeBodyIK:
         """
         q = self._check_configuration(q)
         model, data = self._model, self._feedforward_data
-        velocity = np.zeros(self._nv) if v is None else np.asarray(v, dtype=float)
-        if velocity.shape != (self._nv,):
-            raise ValueError(f"v must have shape ({self._nv},) for {self.robot.name}, got {velocity.shape}")
-        dynamics = pin.rnea(model, data, q, velocity, np.zeros(self._nv)).copy()
+        if v is None:
+            dynamics = pin.computeGeneralizedGravity(model, data, q).copy()
+        else:
+            velocity = np.asarray(v, dtype=float)
+            if velocity.shape != (self._nv,):
+                raise ValueError(f"v must have shape ({self._nv},) for {self.robot.name}, got {velocity.shape}")
+            dynamics = pin.rnea(model, data, q, velocity, self._zero_acceleration).copy()
         pin.jacobianCenterOfMass(model, data, q, False)
         left_frame, right_frame = self.robot.sole_frame_ids
-        left = pin.updateFramePlacement(model, data, left_frame).translation
-        right = pin.updateFramePlacement(model, data, right_frame).translation
+        left_x, left_y, _ = pin.updateFramePlacement(model, data, left_frame).translation
+        right_x, right_y, _ = pin.updateFramePlacement(model, data, right_frame).translation
+        com_x, com_y, _ = data.com[0]
+        across_x, across_y = left_x - right_x, left_y - right_y
+        along = ((com_x - right_x) * across_x + (com_y - right_y) * across_y) / (across_x**2 + across_y**2)
+        share = min(max(along, 0.0), 1.0)
         left_jacobian = pin.getFrameJacobian(model, data, left_frame, pin.LOCAL_WORLD_ALIGNED)
         right_jacobian = pin.getFrameJacobian(model, data, right_frame, pin.LOCAL_WORLD_ALIGNED)
-        across = (left - right)[:2]
-        share = float(np.clip(np.dot(data.com[0][:2] - right[:2], across) / np.dot(across, across), 0.0, 1.0))
-        base = np.hstack((left_jacobian[:, :6].T, right_jacobian[:, :6].T))
-        weighting = np.concatenate((share * self._wrench_scale, (1.0 - share) * self._wrench_scale))
-        weighted_base = base * weighting
-        wrenches = weighting * (base.T @ np.linalg.solve(weighted_base @ base.T, dynamics[:6]))
+        base, weighting = self._contact_base, self._contact_weighting
+        base[:, :6], base[:, 6:] = left_jacobian[:, :6].T, right_jacobian[:, :6].T
+        np.multiply(self._wrench_scale, share, out=weighting[:6])
+        np.multiply(self._wrench_scale, 1.0 - share, out=weighting[6:])
+        wrenches = weighting * (base.T @ np.linalg.solve((base * weighting) @ base.T, dynamics[:6]))
         tau = dynamics[6:] - left_jacobian[:, 6:].T @ wrenches[:6] - right_jacobian[:, 6:].T @ wrenches[6:]
         return FeedForward(tau_Nm=tau, left_wrench=wrenches[:6], right_wrench=wrenches[6:], left_share=share)
 

@@ -120,7 +120,7 @@ def measure_reach(
         planar = standing.plane(plane)
         planes[plane] = {}
         for name in COORDINATES:
-            value = _coordinate(planar, name)
+            value = getattr(planar, name)
             sides = [_sweep(robot, ik, plane, name, direction, max_ticks) for direction in (-1.0, 1.0)]
             (low, low_reason), (high, high_reason) = sides
             kept = 1.0 - margin_fraction
@@ -131,10 +131,6 @@ def measure_reach(
                 ranges=(value - kept * (value - low), value + kept * (high - value)),
             )
     return ReachReport(robot.name, margin_fraction, planes)
-
-
-def _coordinate(planar: PlanarState, name: str) -> float:
-    return planar.theta1_rad if name == "theta1_rad" else getattr(planar, name)
 
 
 def _with_coordinate(planar: PlanarState, name: str, value: float) -> PlanarState:
@@ -179,7 +175,7 @@ def _sweep(robot: Humanoid, ik: WholeBodyIK, plane: str, name: str, direction: f
     planar = robot.pendulum_state(robot.q_standing).plane(plane)
     step, resolution = _STEPS[name]
     bound = _SWEEP_LIMITS[name][0 if direction < 0 else 1]
-    good_value, good_q = _coordinate(planar, name), robot.q_standing.copy()
+    good_value, good_q = getattr(planar, name), robot.q_standing.copy()
     reached = good_value
     while step >= resolution:
         value = good_value + direction * step
@@ -189,7 +185,7 @@ def _sweep(robot: Humanoid, ik: WholeBodyIK, plane: str, name: str, direction: f
         q, error_m = _settle(robot, ik, good_q, lower, upper, max_ticks)
         if error_m <= HOLD_TOLERANCE_M:
             good_value, good_q = value, q
-            reached = _coordinate(robot.pendulum_state(q).plane(plane), name)
+            reached = getattr(robot.pendulum_state(q).plane(plane), name)
         else:
             step *= 0.5
     return reached, "not holdable"

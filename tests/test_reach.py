@@ -56,14 +56,11 @@ def test_committed_ranges_are_measured_and_contain_the_standing_state(name):
     state = robot.pendulum_state(robot.q_standing)
     for plane in ("sagittal", "frontal"):
         ranges = robot.config.reach[plane]
-        planar = state.plane(plane)
-        values = {"k1": planar.k1, "k2": planar.k2, "theta1_rad": planar.theta1_rad}
-        values["hip_angle_rad"] = planar.hip_angle_rad
         for coordinate in COORDINATES:
             low, high = getattr(ranges, coordinate)
             # Inward rounding may shave up to one printed digit off a side that the standing state touches.
             slack = 1e-3 if coordinate.startswith("k") else math.radians(0.1)
-            assert low - slack <= values[coordinate] <= high + slack, (plane, coordinate)
+            assert low - slack <= getattr(state.plane(plane), coordinate) <= high + slack, (plane, coordinate)
 
 
 def test_edges_of_committed_ranges_are_holdable():
