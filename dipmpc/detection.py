@@ -76,8 +76,9 @@ class _Tree:
         return float(max(heights) - min(heights))
 
 
-def detect_config(description: UrdfDescription, **overrides: Any) -> RobotConfig:
-    """A :class:`RobotConfig` for ``description``; ``overrides`` (RobotConfig attribute names) take precedence."""
+def detect_config(urdf: UrdfDescription, /, **overrides: Any) -> RobotConfig:
+    """A :class:`RobotConfig` for the parsed ``urdf``; ``overrides`` (RobotConfig attribute names) take precedence."""
+    description = urdf
     tree = _Tree(description)
     raw: dict[str, Any] = {
         "name": overrides.pop("name", description.model.name or description.path.stem),

@@ -258,9 +258,11 @@ def deepmimic_humanoid() -> Humanoid:
         }
 
     urdf = read_urdf(urdf_path)
+    # Every role is given, so detection only checks them.
     config = detect_config(
         urdf,
         name="deepmimic",
+        description=f"DeepMimic humanoid from pybullet_data ({source_path.name}, spherical joints as pitch-roll-yaw)",
         waist_joint="chest_pitch",
         head_link="neck",
         arm_root_joints=["left_shoulder_pitch", "right_shoulder_pitch"],
@@ -269,10 +271,7 @@ def deepmimic_humanoid() -> Humanoid:
         sole_x_m=(float(centre[0] - size[0] / 2.0), float(centre[0] + size[0] / 2.0)),
         sole_y_m=(float(centre[1] - size[1] / 2.0), float(centre[1] + size[1] / 2.0)),
     )
-    # Every role is given, so detection only checks them; the description is set after it because detect_config
-    # takes its first argument under that name.
-    description = f"DeepMimic humanoid from pybullet_data ({source_path.name}, spherical joints as pitch-roll-yaw)"
-    return Humanoid(config.replace(description=description), urdf)
+    return Humanoid(config, urdf)
 
 
 # --- the clips -----------------------------------------------------------------------------------------------

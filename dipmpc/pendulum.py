@@ -68,6 +68,55 @@ COORDINATES = ("theta1_rad", "theta2_rad", "d1_m", "d2_m")
 INPUTS = ("ankle_torque_nm", "hip_torque_nm", "force1_n", "force2_n")
 
 
+def mass_matrix_rows(p: PendulumParameters, q, lib=math) -> list[list]:
+    """Entries of M(q), written once for floats (``lib=math``) and for symbolic maths (``lib=casadi``)."""
+    theta1, theta2, d1, d2 = q[0], q[1], q[2], q[3]
+    m1, m2, l1 = p.m1_kg, p.m2_kg, p.l1_m
+    c, s = lib.cos(theta1 - theta2), lib.sin(theta1 - theta2)
+    m12 = m2 * l1 * d2 * c
+    m14 = -m2 * l1 * s
+    return [
+        [m1 * d1 * d1 + m2 * l1 * l1 + p.inertia1_kgm2, m12, 0.0, m14],
+        [m12, m2 * d2 * d2 + p.inertia2_kgm2, 0.0, 0.0],
+        [0.0, 0.0, m1, 0.0],
+        [m14, 0.0, 0.0, m2],
+    ]
+
+
+def bias_terms(p: PendulumParameters, q, dq, lib=math) -> list:
+    """Entries of b(q, q̇) (see :func:`mass_matrix_rows` for ``lib``)."""
+    theta1, theta2, d1, d2 = q[0], q[1], q[2], q[3]
+    w1, w2, v1, v2 = dq[0], dq[1], dq[2], dq[3]
+    m1, m2, l1, g = p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2
+    c, s = lib.cos(theta1 - theta2), lib.sin(theta1 - theta2)
+    return [
+        2 * m1 * d1 * v1 * w1 + m2 * l1 * (2 * v2 * w2 * c + d2 * w2 * w2 * s) - g * (m1 * d1 + m2 * l1) * lib.sin(theta1),
+        m2 * d2 * (2 * v2 * w2 - l1 * w1 * w1 * s) - g * m2 * d2 * lib.sin(theta2),
+        -m1 * d1 * w1 * w1 + g * m1 * lib.cos(theta1),
+        -m2 * (l1 * w1 * w1 * c + d2 * w2 * w2) + g * m2 * lib.cos(theta2),
+    ]
+
+
+def mass_accelerations(p: PendulumParameters, q, dq, ddq, lib=math):
+    """Accelerations ``((ẍ1, z̈1), (ẍ2, z̈2))`` of the two masses (see :func:`mass_matrix_rows` for ``lib``)."""
+    theta1, theta2, d1, d2 = q[0], q[1], q[2], q[3]
+    w1, w2, v1, v2 = dq[0], dq[1], dq[2], dq[3]
+    a1, a2, b1, b2 = ddq[0], ddq[1], ddq[2], ddq[3]
+    l1 = p.l1_m
+    u1, n1 = (lib.sin(theta1), lib.cos(theta1)), (lib.cos(theta1), -lib.sin(theta1))
+    u2, n2 = (lib.sin(theta2), lib.cos(theta2)), (lib.cos(theta2), -lib.sin(theta2))
+    # p1 = d1 u1, p2 = l1 u1 + d2 u2, differentiated twice (du/dθ = n, dn/dθ = -u).
+    first = tuple(
+        b1 * u1[i] + d1 * a1 * n1[i] + 2 * v1 * w1 * n1[i] - d1 * w1 * w1 * u1[i] for i in (0, 1)
+    )
+    second = tuple(
+        l1 * a1 * n1[i] - l1 * w1 * w1 * u1[i] + b2 * u2[i] + d2 * a2 * n2[i] + 2 * v2 * w2 * n2[i]
+        - d2 * w2 * w2 * u2[i]
+        for i in (0, 1)
+    )
+    return first, second
+
+
 class ReconfigurablePendulum:
     r"""Equations of motion of the planar reconfigurable double inverted pendulum.
 
@@ -92,33 +141,11 @@ class ReconfigurablePendulum:
 
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space inertia matrix M(q) (4 x 4; kg m², kg m, kg)."""
-        p = self.params
-        theta1, theta2, d1, d2 = q
-        m1, m2, l1 = p.m1_kg, p.m2_kg, p.l1_m
-        c, s = math.cos(theta1 - theta2), math.sin(theta1 - theta2)
-        m12 = m2 * l1 * d2 * c
-        m14 = -m2 * l1 * s
-        return np.array([
-            [m1 * d1 * d1 + m2 * l1 * l1 + p.inertia1_kgm2, m12, 0.0, m14],
-            [m12, m2 * d2 * d2 + p.inertia2_kgm2, 0.0, 0.0],
-            [0.0, 0.0, m1, 0.0],
-            [m14, 0.0, 0.0, m2],
-        ])  # fmt: skip
+        return np.array(mass_matrix_rows(self.params, q))
 
     def bias(self, q, dq) -> np.ndarray:
         """Coriolis, centrifugal and gravity generalised forces b(q, q̇) (N m, N m, N, N)."""
-        p = self.params
-        theta1, theta2, d1, d2 = q
-        w1, w2, v1, v2 = dq
-        m1, m2, l1, g = p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2
-        c, s = math.cos(theta1 - theta2), math.sin(theta1 - theta2)
-        return np.array([
-            2 * m1 * d1 * v1 * w1 + m2 * l1 * (2 * v2 * w2 * c + d2 * w2 * w2 * s)
-            - g * (m1 * d1 + m2 * l1) * math.sin(theta1),
-            m2 * d2 * (2 * v2 * w2 - l1 * w1 * w1 * s) - g * m2 * d2 * math.sin(theta2),
-            -m1 * d1 * w1 * w1 + g * m1 * math.cos(theta1),
-            -m2 * (l1 * w1 * w1 * c + d2 * w2 * w2) + g * m2 * math.cos(theta2),
-        ])  # fmt: skip
+        return np.array(bias_terms(self.params, q, dq))
 
     def forward_dynamics(self, q, dq, u, f_ext=None) -> np.ndarray:
         """Accelerations q̈ under inputs ``u`` and optional external generalised forces ``f_ext``."""
@@ -182,15 +209,8 @@ class ReconfigurablePendulum:
 
     def accelerations(self, q, dq, ddq) -> tuple[np.ndarray, np.ndarray]:
         """Mass accelerations p̈1, p̈2 (m/s²)."""
-        theta1, theta2, d1, d2 = q
-        w1, w2, v1, v2 = dq
-        l1 = self.params.l1_m
-        u1, n1 = np.array([math.sin(theta1), math.cos(theta1)]), np.array([math.cos(theta1), -math.sin(theta1)])
-        u2, n2 = np.array([math.sin(theta2), math.cos(theta2)]), np.array([math.cos(theta2), -math.sin(theta2)])
-        j1, j2 = self.jacobians(q)
-        drift1 = 2 * v1 * w1 * n1 - d1 * w1 * w1 * u1
-        drift2 = -l1 * w1 * w1 * u1 + 2 * v2 * w2 * n2 - d2 * w2 * w2 * u2
-        return j1 @ ddq + drift1, j2 @ ddq + drift2
+        first, second = mass_accelerations(self.params, q, dq, ddq)
+        return np.array(first), np.array(second)
 
     def ground_reaction(self, q, dq, ddq, external_force_n: float = 0.0) -> np.ndarray:
         """Ground reaction force (horizontal, vertical; N) that the motion needs, with a horizontal push."""

@@ -1,0 +1,89 @@
+"""QP back-ends for the condensed balance problem: a warm-started ProxQP workspace, or any qpsolvers solver."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import _INFINITY, CondensedProblem
+
+BACKENDS = ("proxsuite", "proxsuite-cold", "daqp", "quadprog", "osqp")
+_TOLERANCE = 1e-7
+
+
+class ProxsuiteBackend:
+    """A ProxQP dense workspace set up once; each tick updates the vectors only and solves.
+
+    ``warm_start`` starts each solve from the previous solution; otherwise from zero (the cold baseline).
+    """
+
+    def __init__(self, problem: CondensedProblem, warm_start: bool = True):
+        import proxsuite
+
+        self._proxqp = proxsuite.proxqp
+        self.problem = problem
+        n, m = problem.n_variables, problem.constraints.shape[0]
+        self.qp = proxsuite.proxqp.dense.QP(n, 0, m, True)
+        settings = self.qp.settings
+        settings.eps_abs = _TOLERANCE
+        settings.eps_rel = 0.0
+        settings.max_iter = 200
+        settings.initial_guess = (
+            proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            if warm_start
+            else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+        )
+        self._initialised = False
+
+    def solve(self, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+        problem = self.problem
+        if not self._initialised:
+            self.qp.init(problem.hessian, gradient, None, None, problem.constraints, lower, upper,
+                         problem.variable_lower, problem.variable_upper)  # fmt: skip
+            self._initialised = True
+        else:
+            self.qp.update(g=gradient, l=lower, u=upper)
+        self.qp.solve()
+        info = self.qp.results.info
+        solved = info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
+        return (self.qp.results.x.copy() if solved else None), int(info.iter)
+
+
+class QpsolversBackend:
+    """The same QP through :func:`qpsolvers.solve_qp`, as one-sided rows ``G x <= h`` (slack signs included)."""
+
+    def __init__(self, problem: CondensedProblem, solver: str):
+        import qpsolvers
+
+        if solver not in qpsolvers.available_solvers:
+            raise ValueError(
+                f"QP solver {solver!r} is not installed (available: {', '.join(qpsolvers.available_solvers)}); "
+                "pip install -e .[bench] installs daqp, quadprog and osqp"
+            )
+        self._solve_qp = qpsolvers.solve_qp
+        self.solver = solver
+        self.problem = problem
+        self._upper_rows = np.flatnonzero(problem.upper_constant < 0.5 * _INFINITY)
+        self._lower_rows = np.flatnonzero(problem.lower_constant > -0.5 * _INFINITY)
+        bounded = np.flatnonzero(problem.variable_lower > -0.5 * _INFINITY)
+        self._bound_limits = -problem.variable_lower[bounded]
+        self._inequalities = np.vstack([
+            problem.constraints[self._upper_rows],
+            -problem.constraints[self._lower_rows],
+            -np.eye(problem.n_variables)[bounded],
+        ])  # fmt: skip
+
+    def solve(self, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+        h = np.concatenate([upper[self._upper_rows], -lower[self._lower_rows], self._bound_limits])
+        options = {"eps_abs": _TOLERANCE, "eps_rel": 0.0, "polishing": True} if self.solver == "osqp" else {}
+        x = self._solve_qp(self.problem.hessian, gradient, self._inequalities, h, solver=self.solver, **options)
+        return x, 0
+
+
+def make_backend(problem: CondensedProblem, name: str):
+    if name == "proxsuite":
+        return ProxsuiteBackend(problem, warm_start=True)
+    if name == "proxsuite-cold":
+        return ProxsuiteBackend(problem, warm_start=False)
+    if name in BACKENDS:
+        return QpsolversBackend(problem, name)
+    raise ValueError(f"unknown QP backend {name!r}: use one of {', '.join(BACKENDS)}")
