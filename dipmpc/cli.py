@@ -167,7 +167,32 @@ def _command_reach(args) -> int:
     return 0
 
 
-COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze, _add_reach]
+def _add_viz(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "viz", help="show a robot and its pendulum in meshcat: live on localhost, or written into an HTML file"
+    )
+    parser.add_argument("robot", help="configured robot name, robot config (.toml) or URDF path")
+    parser.add_argument("--posture", help="'standing' (the default) or a posture of the robot's SRDF")
+    parser.add_argument(
+        "--sway", type=float, metavar="DEG",
+        help="play a prescribed ankle sway of DEG degrees from standing, after a push arrow (kinematics only)",
+    )  # fmt: skip
+    output = parser.add_mutually_exclusive_group()
+    output.add_argument("--seconds", type=float, help="serve the live viewer for this long instead of until Ctrl-C")
+    output.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of serving")
+    parser.set_defaults(run=_command_viz)
+
+
+def _command_viz(args) -> int:
+    from . import load_robot
+    from .viz.command import run_viz
+
+    robot = load_robot(args.robot)
+    q = _configuration(robot, None, args.posture)
+    return run_viz(robot, q, sway_deg=args.sway, seconds=args.seconds, html=args.html)
+
+
+COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze, _add_reach, _add_viz]
 
 
 def build_parser() -> argparse.ArgumentParser:
