@@ -158,6 +158,9 @@ class FeedForward:
 MAX_INNER_ITERATIONS = 30
 """Cap of ProxQP's inner iterations per outer one; a tick usually needs 1-10 iterations in all."""
 
+PROXIMAL_RHO = 1e-8
+"""ProxQP's primal proximal parameter (in cost units per rad², next to a posture weight of 1)."""
+
 _SOLVER_STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: IKStatus.SOLVED,
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: IKStatus.MAX_ITERATIONS,
@@ -222,6 +225,9 @@ class WholeBodyIK:
         self._step_bound_low = -self._step_bound
         contiguous = np.array_equal(free_q_indices, np.arange(free_q_indices[0], free_q_indices[0] + n))
         self._free_q_indices = slice(free_q_indices[0], free_q_indices[0] + n) if contiguous else free_q_indices
+        # With one-dof joints only, q ⊖ q_standing is a plain difference of angles: skip pin.difference.
+        one_dof = all(model.nqs[j] == 1 for j in range(2, model.njoints))
+        self._standing_joints = robot.q_standing[self._free_q_indices].copy() if one_dof else None
         weights = self.weights
         total_kg, upper_kg, lower_kg = robot.total_mass_kg, robot.upper_mass_kg, robot.lower_mass_kg
         # lower = (M com - m_u upper) / m_l, and back: com = (m_l lower + m_u upper) / M.
@@ -272,6 +278,9 @@ class WholeBodyIK:
         settings = self._qp.settings
         settings.eps_abs = self._eps_abs
         settings.eps_rel = 0.0
+        # The posture weight keeps the Hessian positive definite, so ProxQP's proximal term is not needed for
+        # conditioning; its default (1e-6) biases the first iterate and costs a second iteration every tick.
+        settings.default_rho = PROXIMAL_RHO
         # ProxQP's default inner cap (1500) lets one bad tick run for a second; a tick must end in bounded time.
         settings.max_iter = self._max_iterations
         settings.max_iter_in = MAX_INNER_ITERATIONS
@@ -334,14 +343,17 @@ class WholeBodyIK:
         rows[6:9, :nv] = pin.getFrameJacobian(model, data, self.trunk_frame_id, pin.LOCAL)[3:]
         rotation = self.trunk_rotation_reference if trunk_rotation is None else trunk_rotation
         rows[6:9, nv] = pin.log3(trunk.rotation.T @ rotation)
-        for row, frame, reference in zip((9, 15), robot.sole_frame_ids, self.sole_references):
-            placement = pin.updateFramePlacement(model, data, frame)
-            rows[row : row + 6, :nv] = pin.getFrameJacobian(model, data, frame, pin.LOCAL)
-            rows[row : row + 6, nv] = pin.log6(placement.actInv(reference)).vector
+        (left, right), (left_reference, right_reference) = robot.sole_frame_ids, self.sole_references
+        left_sole = pin.updateFramePlacement(model, data, left)
+        rows[9:15, :nv] = pin.getFrameJacobian(model, data, left, pin.LOCAL)
+        rows[9:15, nv] = pin.log6(left_sole.actInv(left_reference)).vector
+        right_sole = pin.updateFramePlacement(model, data, right)
+        rows[15:21, :nv] = pin.getFrameJacobian(model, data, right, pin.LOCAL)
+        rows[15:21, nv] = pin.log6(right_sole.actInv(right_reference)).vector
 
         # Eliminate the base through the left sole (module docstring): B_L⁻¹ is the sole-to-base adjoint. The last
         # column rides along, so one product reduces the Jacobians and the desired changes together.
-        to_base = data.oMi[1].actInv(data.oMf[robot.sole_frame_ids[0]]).toActionMatrix()
+        to_base = data.oMi[1].actInv(left_sole).toActionMatrix()
         augmented = rows[:, self._columns]
         base = to_base @ augmented[9:15]
         reduced = augmented - rows[:, :6] @ base
@@ -351,7 +363,10 @@ class WholeBodyIK:
         hessian.ravel()[:: hessian.shape[0] + 1] += (
             self._posture_weight + self._lm_damping * float(task_targets @ task_targets)
         )
-        posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
+        if self._standing_joints is None:
+            posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
+        else:
+            posture_step = self._standing_joints - q[self._free_q_indices]
         gradient = -(tasks.T @ task_targets) - self._posture_weight * posture_step
         low, high = self._step_box(q)
 

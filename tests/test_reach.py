@@ -3,6 +3,8 @@ change only the numbers of the [reach.*] tables, and the committed ranges are me
 
 import math
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -109,3 +111,10 @@ def test_writing_refuses_a_configuration_without_reach_tables(tmp_path):
     with pytest.raises(DipmpcError, match=r"no \[reach.sagittal\] table"):
         write_reach(path, fake_report("g1"))
     assert path.read_text() == text[: text.index("# Reachable pendulum ranges")]
+
+
+def test_cli_refuses_to_write_ranges_for_a_robot_without_a_configuration_file():
+    urdf = str(cached_robot("g1").config.urdf)
+    run = subprocess.run([sys.executable, "-m", "dipmpc.cli", "reach", urdf, "--write"], capture_output=True, text=True)
+    assert run.returncode == 2
+    assert "--write needs a robot configuration file" in run.stderr
