@@ -10,7 +10,8 @@ and the left sole's constraint :math:`B_L \Delta q_b + Q_L \Delta q_j = e_L`,
     \Delta q_b = B_L^{-1} (e_L - Q_L \Delta q_j), \qquad
     J \Delta q = \underbrace{(Q - B B_L^{-1} Q_L)}_{\tilde J} \Delta q_j + B B_L^{-1} e_L
 
-(:math:`B_L` is the adjoint of the base-to-sole transform, always invertible). The QP is then
+(:math:`B_L`, which carries a base twist into the sole frame, is an adjoint matrix: always invertible). The QP is
+then
 
 .. math::
 
@@ -181,7 +182,7 @@ class WholeBodyIK:
         eps_abs: ProxQP's absolute accuracy, on the equality residual (m, rad per tick) and on the dual residual
             (cost units). With the default weights the dual residual cannot go much below 1e-8 (rounding of a
             Hessian scaled by 1e6); 1e-7 leaves at most 1e-7 rad per tick of error along the least-weighted
-            directions, and in practice the soles' equality holds to 1e-10 m.
+            directions, and in practice the soles' equality holds to 1e-8 m per tick.
         max_iterations: ProxQP's limit of outer (augmented-Lagrangian) iterations per tick; each one's inner
             Newton iterations are capped at :data:`MAX_INNER_ITERATIONS`.
 
