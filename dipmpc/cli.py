@@ -192,7 +192,102 @@ def _command_viz(args) -> int:
     return run_viz(robot, q, sway_deg=args.sway, seconds=args.seconds, html=args.html)
 
 
-COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze, _add_reach, _add_viz]
+def _push_direction(text: str) -> str:
+    from .push import direction_degrees
+
+    try:
+        direction_degrees(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    return text
+
+
+def _add_push(subparsers) -> None:
+    from .controller import STRATEGIES
+    from .push import DEFAULT_OBSERVE_S, DEFAULT_PUSH_DURATION_S, DEFAULT_SETTLE_S
+
+    parser = subparsers.add_parser(
+        "push", help="push a simulated robot once under a balance controller (DESIGN §6) and report how it recovered"
+    )
+    parser.add_argument("robot", help="configured robot name, robot config (.toml) or URDF path")
+    parser.add_argument("--impulse", type=float, required=True, metavar="J", help="impulse of the push (N s)")
+    parser.add_argument(
+        "--direction", type=_push_direction, default="forward",
+        help="forward, backward, left, right, or degrees from +x toward +y (default: forward)",
+    )  # fmt: skip
+    parser.add_argument("--strategy", choices=STRATEGIES, default="full", help="balance controller (default: full)")
+    parser.add_argument("--arms-tied", action="store_true", help="lock the arms to the trunk")
+    parser.add_argument("--duration", type=float, default=DEFAULT_PUSH_DURATION_S, help="push duration (s)")
+    parser.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, help="standing before the push (s)")
+    parser.add_argument("--observe", type=float, default=DEFAULT_OBSERVE_S, help="watching after the push (s)")
+    parser.add_argument("--plot", metavar="FILE", help="also plot CoM, CoP, leans, k and the push into a PNG")
+    parser.add_argument("--html", metavar="FILE", help="also record the trial into a self-contained HTML file")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.set_defaults(run=_command_push)
+
+
+def _command_push(args) -> int:
+    from . import load_robot
+    from .push import push_command
+
+    return push_command(
+        load_robot(args.robot), args.strategy, args.impulse, args.direction, args.duration, args.arms_tied,
+        settle_s=args.settle, observe_s=args.observe, as_json=args.json, plot_path=args.plot, html_path=args.html,
+    )  # fmt: skip
+
+
+def _add_bench(subparsers) -> None:
+    from .bench.push_recovery import (
+        DEFAULT_DIRECTIONS, DEFAULT_OUT_DIR, DEFAULT_RESOLUTION_NS, DEFAULT_ROBOTS, STRATEGY_CELLS,
+    )  # fmt: skip
+    from .push import DEFAULT_OBSERVE_S, DEFAULT_PUSH_DURATION_S, DEFAULT_SETTLE_S
+
+    parser = subparsers.add_parser("bench", help="benchmarks of the controller in simulation")
+    benchmarks = parser.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
+    push = benchmarks.add_parser(
+        "push", help="J_max per robot, direction and strategy by bisection, beside the analytic bounds (issue 7)"
+    )
+    push.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), metavar="ROBOT", help="robot names or files")
+    push.add_argument(
+        "--directions", nargs="+", type=_push_direction, default=list(DEFAULT_DIRECTIONS), metavar="DIRECTION",
+        help="forward, backward, left, right, or degrees from +x toward +y",
+    )  # fmt: skip
+    push.add_argument("--strategies", nargs="+", choices=list(STRATEGY_CELLS), default=list(STRATEGY_CELLS),
+                      metavar="STRATEGY", help=f"some of {', '.join(STRATEGY_CELLS)} (default: all)")  # fmt: skip
+    push.add_argument("--duration", type=float, default=DEFAULT_PUSH_DURATION_S, help="push duration (s)")
+    push.add_argument("--resolution", type=float, default=DEFAULT_RESOLUTION_NS, help="bisection resolution (N s)")
+    push.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, help="standing before the push (s)")
+    push.add_argument("--observe", type=float, default=DEFAULT_OBSERVE_S, help="watching after the push (s)")
+    push.add_argument("--workers", type=int, help="local worker processes (default: one per CPU)")
+    push.add_argument("--scheduler", metavar="ADDRESS", help="run the trials on this Dask scheduler's cluster")
+    push.add_argument("--out", default=DEFAULT_OUT_DIR, metavar="DIR",
+                      help=f"results and trial journal; rerun to resume (default: {DEFAULT_OUT_DIR})")  # fmt: skip
+    push.set_defaults(run=_command_bench_push)
+
+
+def _command_bench_push(args) -> int:
+    from pathlib import Path
+
+    from .bench.push_recovery import run_push_benchmark
+
+    try:
+        results = run_push_benchmark(
+            args.robots, args.directions, args.strategies, args.duration, args.out, workers=args.workers,
+            scheduler=args.scheduler, resolution_ns=args.resolution, settle_s=args.settle, observe_s=args.observe,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished trials are journaled in {args.out}; rerun the same command to resume",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    print(Path(args.out, "results.md").read_text())
+    timing = results["timing"]
+    print(f"{timing['trials_run']} trials run and {timing['trials_journaled']} taken from the journal on "
+          f"{timing['where']} in {timing['wall_time_s']:.0f} s; wrote results.json, results.md and j_max.png "
+          f"into {args.out}")  # fmt: skip
+    return 0
+
+
+COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze, _add_reach, _add_viz, _add_push, _add_bench]
 
 
 def build_parser() -> argparse.ArgumentParser:

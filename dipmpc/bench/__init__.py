@@ -1,0 +1,25 @@
+"""Benchmarks of the controller in simulation: the push-recovery J_max of issue 7 (``dipmpc bench push``).
+
+- :mod:`~dipmpc.bench.search`: the bisection for J_max of one cell, a state machine blind to how trials run;
+- :mod:`~dipmpc.bench.sweep`: many searches at once on any :class:`concurrent.futures.Executor`, with a journal;
+- :mod:`~dipmpc.bench.journal`: the finished trials, keyed by everything that decides them (resuming);
+- :mod:`~dipmpc.bench.push_recovery`: the benchmark itself, its trials (:func:`dipmpc.push.run_push`) and workers;
+- :mod:`~dipmpc.bench.report`: ``results.json``, ``results.md`` and ``j_max.png``.
+"""
+
+from .journal import TrialJournal
+from .push_recovery import STRATEGY_CELLS, PushCell, PushTrialSpec, run_push_benchmark, run_trial
+from .search import ImpulseSearch
+from .sweep import SweepStats, run_searches
+
+__all__ = [
+    "STRATEGY_CELLS",
+    "ImpulseSearch",
+    "PushCell",
+    "PushTrialSpec",
+    "SweepStats",
+    "TrialJournal",
+    "run_push_benchmark",
+    "run_searches",
+    "run_trial",
+]

@@ -1,0 +1,161 @@
+"""The push-recovery benchmark's files: ``results.json``, ``results.md`` (with the targets of issue 7 §2 checked)
+and ``j_max.png``, each written atomically."""
+
+from __future__ import annotations
+
+import math
+import shlex
+from pathlib import Path
+from typing import Sequence
+
+from ..atomic import write_atomic, write_json_atomic, write_text_atomic
+
+# Issue 7 §2: (strategy, reference, factor, directions or None for every direction measured).
+TARGETS = (
+    ("full", "pd", 1.25, ("forward", "backward")),
+    ("full", "ankle", 1.1, ("forward", "backward")),
+    ("full", "full-arms-tied", 1.0, None),
+)
+_COLORS = {"pd": "0.6", "ankle": "tab:blue", "hip": "tab:green", "full": "tab:red", "full-arms-tied": "tab:orange"}
+
+
+def benchmark_command(
+    robots: Sequence[str], directions: Sequence[str], strategies: Sequence[str], duration_s: float,
+    out_dir: str | Path, resolution_ns: float, settle_s: float, observe_s: float,
+) -> str:  # fmt: skip
+    """The ``dipmpc bench push`` command line that regenerates these results."""
+    from .push_recovery import DEFAULT_RESOLUTION_NS
+    from ..push import DEFAULT_OBSERVE_S, DEFAULT_SETTLE_S
+
+    words = ["dipmpc", "bench", "push", "--robots", *dict.fromkeys(robots), "--directions", *dict.fromkeys(directions),
+             "--strategies", *dict.fromkeys(strategies), "--duration", f"{duration_s:g}"]  # fmt: skip
+    options = (("--resolution", resolution_ns, DEFAULT_RESOLUTION_NS), ("--settle", settle_s, DEFAULT_SETTLE_S),
+               ("--observe", observe_s, DEFAULT_OBSERVE_S))  # fmt: skip
+    for option, value, default in options:
+        if value != default:
+            words += [option, f"{value:g}"]
+    words += ["--out", str(out_dir)]
+    return shlex.join(words)
+
+
+def write_results(results: dict, out_dir: str | Path) -> list[Path]:
+    """Write ``results.json``, ``results.md`` and ``j_max.png`` into ``out_dir``; return their paths."""
+    out_dir = Path(out_dir)
+    return [
+        write_json_atomic(out_dir / "results.json", results),
+        write_text_atomic(out_dir / "results.md", format_markdown(results)),
+        plot_j_max(results["rows"], out_dir / "j_max.png"),
+    ]
+
+
+def _j_max_text(row: dict) -> str:
+    text = f"{row['j_max_ns']:g}"
+    if row["censored"]:
+        text = f"≥ {text}"
+    if not row["monotone"]:
+        text += " *"
+    return text
+
+
+def format_markdown(results: dict) -> str:
+    """The table a person reads, the push points, and the targets of issue 7 §2."""
+    protocol = results["protocol"]
+    lines = [
+        "# Push recovery: J_max per robot, direction and strategy",
+        "",
+        f"`{results['command']}`",
+        "",
+        f"Protocol (DESIGN §6): stand {protocol['settle_s']:g} s on both feet, push horizontally with a rectangular "
+        f"force for {protocol['push_duration_s']:g} s, then {protocol['observe_s']:g} s in which the robot must "
+        f"neither fall nor step. J_max (N·s) is found by bisection to {protocol['resolution_ns']:g} N·s, bracketed "
+        "from the analytic bounds; every impulse tried below J_max survived, and J_max + the resolution failed.",
+        "",
+        "Where the benchmark pushes: the bounds assume a push at the CoM; the trials push at the CoM of the "
+        "heaviest trunk body, above it:",
+        "",
+    ]
+    for robot, point in results["push_points"].items():
+        above = point["height_m"] - point["com_height_m"]
+        lines.append(f"- {robot}: `{point['body']}`, {point['height_m']:.3f} m above the ground, {above:.3f} m "
+                     f"above the CoM ({point['com_height_m']:.3f} m).")  # fmt: skip
+    lines += [
+        "",
+        "| robot | direction | strategy | J_max N·s | ankle bound N·s | J_max / ankle | ankle + hip bound N·s "
+        "| J_max / ankle + hip | trials | first failure |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    notes = []
+    for row in results["rows"]:
+        failure = "none up to the largest impulse tried" if row["first_failure_ns"] is None else (
+            f"{row['first_failure_ns']:g} N·s: {row['first_failure_reason']}")  # fmt: skip
+        lines.append(
+            f"| {row['robot']} | {row['direction']} | {row['strategy']} | {_j_max_text(row)} "
+            f"| {row['ankle_bound_ns']:.1f} | {row['j_max_over_ankle_bound']:.2f} | {row['ankle_hip_bound_ns']:.1f} "
+            f"| {row['j_max_over_ankle_hip_bound']:.2f} | {row['trials']} | {failure} |"
+        )
+        if not row["monotone"]:
+            survived = ", ".join(f"{j:g}" for j in row["survived_above_first_failure_ns"])
+            notes.append(f"{row['robot']} {row['direction']} {row['strategy']}: survived {survived} N·s, above "
+                         f"the first failure at {row['first_failure_ns']:g} N·s")  # fmt: skip
+    if notes:
+        lines += ["", "\\* Survival was not monotone in the impulse:", "", *(f"- {note}" for note in notes)]
+    lines += ["", "## Targets (issue 7 §2)", "", *format_targets(results["rows"])]
+    return "\n".join(lines) + "\n"
+
+
+def format_targets(rows: Sequence[dict]) -> list[str]:
+    """The targets of issue 7 §2 as markdown lines: met or missed, and by how much."""
+    j_max = {(row["robot"], row["direction"], row["strategy"]): row["j_max_ns"] for row in rows}
+    lines = ["| robot | direction | target | measured | met |", "| --- | --- | --- | --- | --- |"]
+    missing = set()
+    for robot in dict.fromkeys(row["robot"] for row in rows):
+        for strategy, reference, factor, directions in TARGETS:
+            measured = [row["direction"] for row in rows if row["robot"] == robot and row["strategy"] == strategy]
+            for direction in directions or dict.fromkeys(measured):
+                key, reference_key = (robot, direction, strategy), (robot, direction, reference)
+                if key not in j_max or reference_key not in j_max:
+                    missing.add(f"{strategy} and {reference}" + ("" if directions is None else f" {direction}"))
+                    continue
+                value, needed = j_max[key], factor * j_max[reference_key]
+                ratio = value / j_max[reference_key] if j_max[reference_key] > 0 else math.inf
+                target = f"{strategy} ≥ {factor:g} × {reference}" if factor != 1.0 else f"{strategy} ≥ {reference}"
+                met = "yes" if value >= needed else f"no: short by {needed - value:g} N·s"
+                lines.append(f"| {robot} | {direction} | {target} | {value:g} vs {needed:g} N·s "
+                             f"({ratio:.2f} ×) | {met} |")  # fmt: skip
+    lines = lines if len(lines) > 2 else []
+    if missing:
+        lines += [""] if lines else []
+        lines += ["Not checked, for want of rows: " + "; ".join(sorted(missing)) + " (run those strategies)."]
+    return lines
+
+
+def plot_j_max(rows: Sequence[dict], path: str | Path) -> Path:
+    """Bars of J_max per direction and strategy, one panel per robot, with the two analytic bounds as lines."""
+    # A bare Figure renders with Agg and leaves pyplot's global state (and the user's backend) alone.
+    from matplotlib.figure import Figure
+
+    robots = list(dict.fromkeys(row["robot"] for row in rows))
+    figure = Figure(figsize=(10, 3.6 * len(robots)), constrained_layout=True)
+    axes = figure.subplots(len(robots), 1, squeeze=False)[:, 0]
+    for axis, robot in zip(axes, robots):
+        own = [row for row in rows if row["robot"] == robot]
+        directions = list(dict.fromkeys(row["direction"] for row in own))
+        strategies = list(dict.fromkeys(row["strategy"] for row in own))
+        width = 0.8 / len(strategies)
+        for d, direction in enumerate(directions):
+            for s, strategy in enumerate(strategies):
+                row = next((r for r in own if r["direction"] == direction and r["strategy"] == strategy), None)
+                if row is not None:
+                    axis.bar(d - 0.4 + (s + 0.5) * width, row["j_max_ns"], width, color=_COLORS.get(strategy),
+                             label=strategy if d == 0 else None, hatch="//" if row["censored"] else None)  # fmt: skip
+            bound_row = next(r for r in own if r["direction"] == direction)
+            for key, style, label in (("ankle_bound_ns", "--", "ankle bound"),
+                                      ("ankle_hip_bound_ns", ":", "ankle + hip bound")):  # fmt: skip
+                axis.hlines(bound_row[key], d - 0.45, d + 0.45, colors="k", linestyles=style,
+                            label=label if d == 0 else None)  # fmt: skip
+        axis.set_xticks(range(len(directions)), directions)
+        axis.set_ylabel("J_max (N·s)")
+        axis.set_title(f"{robot}: largest push survived, {own[0]['push_duration_s']:g} s push")
+        axis.grid(True, axis="y", alpha=0.3)
+        axis.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small")
+    return write_atomic(path, lambda temporary: figure.savefig(temporary, format="png", dpi=100))

@@ -1,0 +1,198 @@
+"""The push-recovery benchmark: the bisection on fake predicates, the journal and resuming, the report, and the same
+table from a local process pool and from a Dask cluster on loopback."""
+
+from __future__ import annotations
+
+import json
+import random
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import pytest
+
+from dipmpc.bench import ImpulseSearch, TrialJournal, run_push_benchmark, run_searches
+from dipmpc.bench.report import format_targets
+
+
+def search_with(predicate, guesses=(35.3, 67.4), resolution_ns=1.0, **options) -> ImpulseSearch:
+    """Run a search to its end, trials judged by ``predicate(impulse_ns) -> survived``."""
+    search = ImpulseSearch(guesses, resolution_ns, **options)
+    while (impulse := search.next_impulse_ns()) is not None:
+        search.record(impulse, predicate(impulse))
+    return search
+
+
+# --- the bisection -----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("resolution_ns", [1.0, 0.5, 3.0])
+def test_bisection_finds_a_threshold_to_the_resolution(resolution_ns):
+    rng = random.Random(7)
+    for threshold in [rng.uniform(0.0, 150.0) for _ in range(40)] + [0.2, 35.3, 67.4, 200.0]:
+        search = search_with(lambda j: j <= threshold, resolution_ns=resolution_ns)
+        assert search.done and not search.censored
+        assert search.j_max_ns <= threshold < search.j_max_ns + resolution_ns, threshold
+        assert search.first_failure_ns == pytest.approx(search.j_max_ns + resolution_ns)
+        assert not search.survived_above_ns
+        # Bracketing, bisection and two checks: logarithmic in the range over the resolution.
+        assert len(search.outcomes) <= 14
+
+
+def test_nothing_survives_and_everything_survives():
+    none = search_with(lambda j: False)
+    assert none.j_max_ns == 0.0 and none.first_failure_ns == 1.0 and not none.censored
+    every = search_with(lambda j: True, max_impulse_ns=100.0)
+    assert every.censored and every.j_max_ns == 100.0 and every.first_failure_ns is None
+
+
+def test_non_monotone_survival_gives_a_conservative_j_max():
+    # Survives up to 40 N s, except a hole at 19-21 N s; and a lucky recovery at 60-70 N s, where the bracketing
+    # (at the 67.4 N s guess) lands first.
+    def survives(j):
+        return (j <= 40.0 and not 19.0 <= j <= 21.0) or 60.0 <= j <= 70.0
+
+    search = search_with(survives)
+    tried = search.outcomes
+    assert tried[67.0] and search.j_max_ns == 18.0
+    assert all(survived for impulse, survived in tried.items() if impulse <= search.j_max_ns)
+    assert tried[search.j_max_ns + 1.0] is False
+    assert search.survived_above_ns and all(j > search.first_failure_ns for j in search.survived_above_ns)
+
+
+def test_search_rejects_off_grid_impulses_and_bad_arguments():
+    search = ImpulseSearch([10.0], 2.0)
+    with pytest.raises(ValueError, match="not on the search's grid"):
+        search.record(3.0, True)
+    with pytest.raises(ValueError, match="resolution_ns"):
+        ImpulseSearch([10.0], 0.0)
+    with pytest.raises(ValueError, match="check_fractions"):
+        ImpulseSearch([10.0], check_fractions=(1.5,))
+
+
+# --- sweeping with a journal -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FakeSpec:
+    cell: str
+    impulse_ns: float
+    version: str = "1"
+
+
+THRESHOLDS = {"a": 12.3, "b": 47.0, "c": 80.9}
+
+
+class FakeTrial:
+    """Survives below the cell's threshold; counts its calls, sleeps a random while, can break after some calls."""
+
+    def __init__(self, break_after: int | None = None, seed: int = 0):
+        self.calls = 0
+        self.break_after = break_after
+        self.rng = random.Random(seed)
+        self.lock = threading.Lock()
+
+    def __call__(self, spec: FakeSpec) -> dict:
+        with self.lock:
+            self.calls += 1
+            if self.break_after is not None and self.calls > self.break_after:
+                raise RuntimeError("the machine went down")
+            delay = self.rng.uniform(0.0, 0.003)
+        time.sleep(delay)
+        return {"survived": spec.impulse_ns <= THRESHOLDS[spec.cell], "wall_time_s": delay}
+
+
+def sweep(trial, journal=None, workers=3, version="1"):
+    searches = {cell: ImpulseSearch([30.0, 60.0]) for cell in THRESHOLDS}
+    with ThreadPoolExecutor(workers) as executor:
+        stats = run_searches(searches, lambda cell, j: FakeSpec(cell, j, version), trial, executor, journal,
+                             progress=False)  # fmt: skip
+    return {cell: (s.j_max_ns, s.outcomes) for cell, s in searches.items()}, stats
+
+
+def test_sweep_answers_do_not_depend_on_completion_order():
+    sequential, _ = sweep(FakeTrial(), workers=1)
+    for seed in range(3):
+        parallel, stats = sweep(FakeTrial(seed=seed), workers=3)
+        assert parallel == sequential
+        assert stats.run == sum(len(outcomes) for _, outcomes in sequential.values())
+    assert {cell: j_max for cell, (j_max, _) in sequential.items()} == {"a": 12.0, "b": 47.0, "c": 80.0}
+
+
+def test_an_interrupted_sweep_resumes_without_rerunning_journaled_trials(tmp_path):
+    path = tmp_path / "trials.jsonl"
+    complete, _ = sweep(FakeTrial())
+    total = sum(len(outcomes) for _, outcomes in complete.values())
+    with pytest.raises(RuntimeError, match="went down"):
+        sweep(FakeTrial(break_after=7), TrialJournal(path), workers=1)
+    assert len(TrialJournal(path)) == 7
+    resumed_trial = FakeTrial()
+    resumed, stats = sweep(resumed_trial, TrialJournal(path))
+    assert resumed == complete
+    assert resumed_trial.calls == total - 7 and stats.reused == 7
+    # Once complete, nothing runs again; a change of any input of the specification runs everything again.
+    again = FakeTrial()
+    assert sweep(again, TrialJournal(path))[0] == complete and again.calls == 0
+    changed = FakeTrial()
+    sweep(changed, TrialJournal(path), version="2")
+    assert changed.calls == total
+
+
+def test_a_line_cut_short_is_dropped_and_the_journal_goes_on(tmp_path):
+    path = tmp_path / "trials.jsonl"
+    journal = TrialJournal(path)
+    journal.add(FakeSpec("a", 1.0), {"survived": True})
+    with open(path, "a") as handle:
+        handle.write('{"key": "abc", "spe')  # the process died in the middle of a write
+    journal = TrialJournal(path)
+    assert len(journal) == 1 and journal.get(FakeSpec("a", 1.0)) == {"survived": True}
+    journal.add(FakeSpec("a", 2.0), {"survived": False})
+    assert len(TrialJournal(path)) == 2
+    assert all(json.loads(line) for line in path.read_text().splitlines())
+
+
+# --- the report --------------------------------------------------------------------------------------------------
+
+
+def test_targets_are_checked_with_their_factors():
+    rows = [
+        {"robot": "r", "direction": direction, "strategy": strategy, "j_max_ns": j_max}
+        for direction in ("forward", "backward")
+        for strategy, j_max in (("pd", 40.0), ("ankle", 46.0), ("full", 50.0), ("full-arms-tied", 51.0))
+    ]
+    lines = format_targets(rows)
+    assert "| r | forward | full ≥ 1.25 × pd | 50 vs 50 N·s (1.25 ×) | yes |" in lines
+    assert "| r | forward | full ≥ 1.1 × ankle | 50 vs 50.6 N·s (1.09 ×) | no: short by 0.6 N·s |" in lines
+    assert "| r | backward | full ≥ full-arms-tied | 50 vs 51 N·s (0.98 ×) | no: short by 1 N·s |" in lines
+    assert any("Not checked" in line and "full and pd forward" in line for line in format_targets(rows[2:4]))
+
+
+# --- the real benchmark, locally and on Dask ---------------------------------------------------------------------
+
+# A tiny sweep: one robot, one direction, pd, a short protocol and a coarse resolution.
+TINY = dict(robots=["talos"], directions=["forward"], strategies=["pd"], settle_s=0.3, observe_s=1.0,
+            resolution_ns=8.0, progress=False)  # fmt: skip
+
+
+def test_local_pool_and_dask_cluster_give_the_same_table(tmp_path):
+    distributed = pytest.importorskip("distributed", reason="the Dask scheduler needs 'distributed' (extra)")
+    local = run_push_benchmark(out_dir=tmp_path / "local", workers=1, **TINY)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                  host="127.0.0.1", dashboard_address=None) as cluster:  # fmt: skip
+        remote = run_push_benchmark(out_dir=tmp_path / "dask", scheduler=cluster.scheduler_address, **TINY)
+    assert remote["timing"]["where"].startswith("the Dask cluster at tcp://127.0.0.1:")
+    assert remote["rows"] == local["rows"]
+    row = local["rows"][0]
+    assert row["strategy"] == "pd" and not row["arms_tied"] and row["trials"] == len(row["impulses_tried"])
+    assert 0.0 < row["j_max_ns"] < row["first_failure_ns"] == row["j_max_ns"] + 8.0
+    assert row["j_max_over_ankle_bound"] == pytest.approx(row["j_max_ns"] / row["ankle_bound_ns"])
+    assert row["at_j_max"]["failure"] is None and row["at_first_failure"]["failure"] == row["first_failure_reason"]
+    files = {path.name for path in (tmp_path / "local").iterdir()}
+    assert {"results.json", "results.md", "j_max.png", "trials.jsonl"} <= files
+    assert json.loads((tmp_path / "local" / "results.json").read_text())["rows"] == local["rows"]
+    table = (tmp_path / "local" / "results.md").read_text()
+    assert "`torso_2_link`" in table and f"| talos | forward | pd | {row['j_max_ns']:g} |" in table
+    # Rerun in place: everything comes from the journal, the same numbers.
+    rerun = run_push_benchmark(out_dir=tmp_path / "local", workers=1, **TINY)
+    assert rerun["timing"]["trials_run"] == 0 and rerun["rows"] == local["rows"]
