@@ -41,7 +41,7 @@ STRATEGY_CELLS = {
     "full-arms-tied": ("full", True),
 }
 DEFAULT_ROBOTS = ("talos", "g1")
-DEFAULT_DIRECTIONS = tuple(DIRECTIONS)
+DEFAULT_DIRECTIONS = ("forward", "backward", "left", "right")
 DEFAULT_RESOLUTION_NS = 1.0
 DEFAULT_OUT_DIR = "results/push_recovery"
 JOURNAL_NAME = "trials.jsonl"
