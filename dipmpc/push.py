@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from .controller import STRATEGIES, BalanceController, Command
 from .humanoid import Humanoid
 from .mapping import PendulumState
 from .sim import Simulation
+
+if TYPE_CHECKING:
+    from .viz.plots import PushLog
 
 DEFAULT_SETTLE_S = 1.0
 DEFAULT_PUSH_DURATION_S = 0.1
@@ -147,7 +150,7 @@ class PushResult:
     controller_message: str
     sim_time_s: float
     wall_time_s: float
-    log: object | None = field(default=None, repr=False, compare=False)
+    log: "PushLog | None" = field(default=None, repr=False, compare=False)
 
     @property
     def force_n(self) -> float:
