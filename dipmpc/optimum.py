@@ -8,7 +8,8 @@ force subject to
 - the centre of pressure inside the support and the ground pushing (never pulling), at both ends of every
   interval;
 - the input limits (ankle and hip torques, mass-shift forces) and the reach ranges;
-- coming to rest by the end of the horizon.
+- coming back to the standing posture, at rest, by the end of the horizon. (Without the return, the optimum
+  would end folded at the hips with the CoP on the toe: at rest, but not recovered.)
 
 Whatever this finds is recoverable by the model; no controller of the model can do better than a global
 optimum of it (IPOPT finds a local one, started from standing still).
@@ -51,7 +52,7 @@ def largest_recoverable_push(
     push_height_m: float,
     direction: float = 1.0,
     duration_s: float = 0.1,
-    horizon_s: float = 2.5,
+    horizon_s: float = 3.0,
     dt_s: float = 0.02,
 ) -> OptimumResult:
     """Maximise the force of a ``duration_s`` push at ``push_height_m`` above the ankle point, in the plane's
@@ -132,11 +133,13 @@ def largest_recoverable_push(
     lower_bounds = np.full(variables.numel(), -np.inf)
     upper_bounds = np.full(variables.numel(), np.inf)
     n_a = n * steps
-    # Start at the standing posture, at rest; end at rest; push forward along ``direction``.
+    # Start and end at the standing posture, at rest.
     for start in (n_a, n_a + n * (steps + 1)):
         lower_bounds[start : start + n] = upper_bounds[start : start + n] = 0.0
+    final_positions = n_a + n * steps
     final_rates = n_a + n * (steps + 1) + n * steps
-    lower_bounds[final_rates : final_rates + n] = upper_bounds[final_rates : final_rates + n] = 0.0
+    for start in (final_positions, final_rates):
+        lower_bounds[start : start + n] = upper_bounds[start : start + n] = 0.0
     lower_bounds[-1] = 0.0
     initial = np.zeros(variables.numel())
     initial[-1] = 1.0

@@ -8,6 +8,7 @@ inverted pendulum) and ``full`` (leans and mass positions free: the reconfigurab
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from functools import cached_property
@@ -17,13 +18,13 @@ import numpy as np
 
 from ..limits import PlanarLimits, planar_limits
 from ..mapping import PendulumState
-from ..pendulum import PendulumParameters, ReconfigurablePendulum
+from ..pendulum import ACTUATION, PendulumParameters, ReconfigurablePendulum
 from .problem import SLACKS, STRATEGIES, CondensedProblem, MPCWeights, build_problem
 from .solvers import BACKENDS, make_backend
 
 PLANES = ("sagittal", "frontal")
-# Slack below this counts as none (m of CoP, or k / rad for the reach).
-SLACK_TOLERANCE = 1e-5
+# Slack below this counts as none (m of CoP, or k / rad for the reach): ten times the QP's accuracy.
+SLACK_TOLERANCE = 1e-4
 
 
 class PlanStatus:
@@ -121,6 +122,22 @@ class PlanarPlan:
     def max_slack(self) -> float:
         return max(self.slack.values())
 
+    def shifted_nodes(self, elapsed_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The plan's ``(q, q̇, q̈)`` at nodes ``1..N-1`` of a horizon starting ``elapsed_s`` later."""
+        problem = self._problem
+        dt = problem.dt_s
+        times = elapsed_s + dt * np.arange(1, problem.steps)
+        interval = np.minimum((times // dt).astype(int), problem.steps - 1)
+        into = (times - interval * dt)[:, None]
+        accelerations = self.ddq[interval]
+        q = self.q[interval] + self.dq[interval] * into + 0.5 * accelerations * into**2
+        return q, self.dq[interval] + accelerations * into, accelerations
+
+    def predicted_corrections(self, pendulum, elapsed_s: float):
+        """Bound shifts for the next plan, along this plan moved on by ``elapsed_s`` (see
+        :meth:`CondensedProblem.predicted_corrections`)."""
+        return self._problem.predicted_corrections(pendulum, *self.shifted_nodes(elapsed_s))
+
 
 class PlanarMPC:
     """The balance MPC of one plane.
@@ -134,6 +151,7 @@ class PlanarMPC:
         horizon_s, dt_s: Horizon and interval length (s); the horizon is a whole number of intervals.
         weights: Cost weights.
         cop_margin_m: Distance kept from the support's edges (m).
+        control_period_s: How often :meth:`control` is called (s), for its disturbance observer.
         backend: ``"proxsuite"`` (warm-started dense workspace), ``"proxsuite-cold"``, or a qpsolvers solver
             (``"daqp"``, ``"quadprog"``, ``"osqp"``).
     """
@@ -147,8 +165,9 @@ class PlanarMPC:
         horizon_s: float = 1.0,
         dt_s: float = 0.1,
         weights: MPCWeights | None = None,
-        cop_margin_m: float = 0.01,
+        cop_margin_m: float = 0.003,
         backend: str = "proxsuite",
+        control_period_s: float = 0.01,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
@@ -165,9 +184,18 @@ class PlanarMPC:
         self.backend_name = backend
         self._backend = make_backend(self.problem, backend)
         self._previous: PlanarPlan | None = None
+        self.observer = DisturbanceObserver(self.pendulum, control_period_s)
+        self.replan_period_s = control_period_s
+        # The constraint matrix, whose first-interval rows each solve re-evaluates at the actual state.
+        self._constraints = self.problem.constraints.copy()
 
-    def solve(self, q, dq) -> PlanarPlan:
-        """Plan from the current pendulum state ``(q, q̇)``; never raises on a bad numeric state."""
+    def solve(self, q, dq, external_force_n: float = 0.0, servo_acceleration=None) -> PlanarPlan:
+        """Plan from the current pendulum state ``(q, q̇)``; never raises on a bad numeric state.
+
+        ``external_force_n`` is a horizontal force (N) known to act on the body now, at the CoM's height (e.g.
+        estimated by :class:`DisturbanceObserver`); ``servo_acceleration`` (4,) are accelerations a lower-level
+        servo adds to the plan's now (:meth:`servo_acceleration`). The plan's first interval accounts for both.
+        """
         start = time.perf_counter()
         problem = self.problem
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
@@ -179,10 +207,21 @@ class PlanarMPC:
             return self._fallback(np.zeros_like(x0), PlanStatus.INVALID_STATE, zero_slack, start, 0)
         gradient = problem.gradient_from_state @ x0 + problem.gradient_constant
         shift = problem.bounds_from_state @ x0
-        rows, corrections = problem.current_corrections(self.pendulum, q, dq, x0[: problem.n_free])
+        force = float(external_force_n) if math.isfinite(external_force_n) else 0.0
+        if servo_acceleration is not None and not np.all(np.isfinite(servo_acceleration)):
+            servo_acceleration = None
+        rows, corrections = problem.current_corrections(
+            self.pendulum, q, dq, x0[: problem.n_free], force, servo_acceleration
+        )
         shift[rows] += corrections
+        if self._previous is not None and self.predict_along_previous_plan:
+            rows, corrections = self._previous.predicted_corrections(self.pendulum, self.replan_period_s)
+            shift[rows] += corrections
+        exact_rows, coefficients = problem.current_rows(self.pendulum, q)
+        constraints = self._constraints
+        constraints[exact_rows, : problem.n_free] = coefficients
         solution, iterations = self._backend.solve(
-            gradient, problem.lower_constant - shift, problem.upper_constant - shift
+            gradient, constraints, problem.lower_constant - shift, problem.upper_constant - shift
         )
         if solution is None or not np.all(np.isfinite(solution)):
             return self._fallback(x0, PlanStatus.FAILED, zero_slack, start, iterations)
@@ -211,18 +250,74 @@ class PlanarMPC:
     def control(self, q, dq) -> np.ndarray:
         """Plan, then return the inputs ``u = (τ1, τ2, f1, f2)`` that realise it on the nonlinear pendulum.
 
-        The commanded accelerations are the plan's first ones plus a stiff PD pulling the state onto the plan's
-        subspace (the coordinates the strategy freezes, which a push may have moved), turned into inputs by
-        the nonlinear inverse dynamics at the actual state.
+        A :class:`DisturbanceObserver` estimates the external push from the last control period. The
+        commanded accelerations are the plan's first ones plus a stiff PD pulling the state onto the plan's
+        subspace (the coordinates the strategy freezes, which a push may have moved), turned into inputs by the
+        nonlinear inverse dynamics at the actual state.
         """
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-        plan = self.solve(q, dq)
-        stiffness, damping = self.frozen_gains
-        command = plan.first_acceleration + stiffness * (plan.q[0] - q) + damping * (plan.dq[0] - dq)
-        return self.pendulum.inverse_dynamics(q, dq, command)
+        force = self.observer.update(q, dq)
+        servo = self.servo_acceleration(q, dq)
+        plan = self.solve(q, dq, force, servo)
+        command = plan.first_acceleration + servo
+        push = self.pendulum.push_forces(q, force, self.pendulum.com(q)[1]) if force else None
+        inputs = self.pendulum.inverse_dynamics(q, dq, command, push)
+        self.observer.applied(inputs)
+        return inputs
+
+    # Evaluate the later intervals' constraints along the previous plan (see predicted_corrections).
+    predict_along_previous_plan = True
 
     # Gains (1/s², 1/s) of the servo that holds the frozen coordinates: 10 Hz, critically damped.
     frozen_gains = ((2 * np.pi * 10.0) ** 2, 2 * 2 * np.pi * 10.0)
+
+    def servo_acceleration(self, q, dq) -> np.ndarray:
+        """Accelerations (4,) of the servo that pulls the state back onto the strategy's free subspace."""
+        problem = self.problem
+        deviation = q - self.nominal_q
+        on_plan_q = self.nominal_q + problem.selection @ (problem.projection @ deviation)
+        on_plan_dq = problem.selection @ (problem.projection @ dq)
+        stiffness, damping = self.frozen_gains
+        return stiffness * (on_plan_q - q) + damping * (on_plan_dq - dq)
+
+
+class DisturbanceObserver:
+    """Estimate a horizontal push on the pendulum from how its motion departs from the model.
+
+    Between two calls the inputs were constant; the generalised force the model cannot explain,
+    ``f = M q̈ + b - S u`` with ``q̈`` the finite difference of the rates, is attributed to a horizontal force at
+    the CoM's height (least squares). Estimates below ``threshold_n`` count as none (model noise).
+    """
+
+    def __init__(self, pendulum: ReconfigurablePendulum, period_s: float, threshold_n: float = 5.0):
+        self.pendulum = pendulum
+        self.period_s = period_s
+        self.threshold_n = threshold_n
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        self._inputs: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._previous, self._inputs = None, None
+
+    def update(self, q: np.ndarray, dq: np.ndarray) -> float:
+        """The force (N) acting now, estimated from the state change since the last call."""
+        force = 0.0
+        if self._previous is not None and self._inputs is not None:
+            q_before, dq_before = self._previous
+            ddq = (dq - dq_before) / self.period_s
+            middle_q, middle_dq = 0.5 * (q + q_before), 0.5 * (dq + dq_before)
+            pendulum = self.pendulum
+            unexplained = (pendulum.mass_matrix(middle_q) @ ddq + pendulum.bias(middle_q, middle_dq)
+                           - ACTUATION @ self._inputs)  # fmt: skip
+            direction = pendulum.push_forces(middle_q, 1.0, pendulum.com(middle_q)[1])
+            estimate = float(direction @ unexplained / (direction @ direction))
+            force = estimate if abs(estimate) > self.threshold_n and math.isfinite(estimate) else 0.0
+        self._previous = (q.copy(), dq.copy())
+        return force
+
+    def applied(self, inputs: np.ndarray) -> None:
+        """Record the inputs held until the next :meth:`update`."""
+        self._inputs = np.array(inputs, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -322,5 +417,5 @@ def _upright(params: PendulumParameters, limits: PlanarLimits) -> np.ndarray:
 
 
 __all__ = [
-    "BACKENDS", "BalanceMPC", "MPCWeights", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
+    "BACKENDS", "BalanceMPC", "DisturbanceObserver", "MPCWeights", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
 ]  # fmt: skip

@@ -25,7 +25,7 @@ import numpy as np
 import scipy.linalg
 
 from ..limits import PlanarLimits
-from ..pendulum import ACTUATION_INVERSE, ReconfigurablePendulum
+from ..pendulum import ACTUATION_INVERSE, ReconfigurablePendulum, bias_terms, mass_accelerations, mass_matrix_rows
 
 STRATEGIES = ("ankle", "hip", "full")
 
@@ -86,25 +86,42 @@ class CondensedProblem:
     input_constant: np.ndarray  # u* (inverse dynamics at standing)
     input_from_state: np.ndarray  # U_z
     input_from_acceleration: np.ndarray  # U_a
+    nominal_q: np.ndarray  # the standing pendulum q* the rows are linearised about
     cop_from_state: np.ndarray  # linearised CoP: p = cop_constant + ...
     cop_from_acceleration: np.ndarray
     cop_constant: float
     row_groups: dict[str, slice] = field(default_factory=dict)
-    node0_rows: list[tuple[int, str, float]] = field(default_factory=list)
+    reaction_from_acceleration: np.ndarray = None  # (2 x n_free): ground reaction per acceleration at standing
+    # Per node k of the horizon, its rows of the kinds that depend on the dynamics: (row, "cop", support bound)
+    # or (row, "input", input index).
+    node_rows: list[list[tuple[int, str, float]]] = field(default_factory=list)
 
-    def current_corrections(self, pendulum: ReconfigurablePendulum, q, dq, deviation) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def node0_rows(self) -> list[tuple[int, str, float]]:
+        return self.node_rows[0]
+
+    def current_corrections(
+        self, pendulum: ReconfigurablePendulum, q, dq, deviation, external_force_n: float = 0.0, servo_acceleration=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Rows and bound shifts that make the first interval's constraints exact in the actual state.
 
         The rows are linearised about standing at rest; at the first node the actual state is known, so the
         parts of the inverse dynamics and of the ground reaction that do not depend on the accelerations
-        (gravity at the actual lean, Coriolis and centrifugal terms) are evaluated exactly and the difference to
-        the linear model moves the bounds. ``deviation`` is the free-coordinate deviation δz of the state.
+        (gravity at the actual lean, Coriolis and centrifugal terms, a horizontal force ``external_force_n``
+        known to act now at the CoM's height, and the accelerations ``servo_acceleration`` (4,) that a servo
+        holding the frozen coordinates adds to the plan's) are evaluated exactly and the difference to the
+        linear model moves the bounds. ``deviation`` is the free-coordinate deviation δz of the state.
         """
         params = pendulum.params
-        exact_inputs = ACTUATION_INVERSE @ pendulum.bias(q, dq)
+        servo = np.zeros(4) if servo_acceleration is None else servo_acceleration
+        generalised = pendulum.bias(q, dq) + pendulum.mass_matrix(q) @ servo
+        if external_force_n:
+            generalised = generalised - pendulum.push_forces(q, external_force_n, pendulum.com(q)[1])
+        exact_inputs = ACTUATION_INVERSE @ generalised
         input_error = exact_inputs - (self.input_constant + self.input_from_state @ deviation)
-        drift1, drift2 = pendulum.accelerations(q, dq, np.zeros(4))
-        reaction_error = params.m1_kg * drift1 + params.m2_kg * drift2  # beyond m g, at zero acceleration
+        drift1, drift2 = pendulum.accelerations(q, dq, servo)
+        reaction_error = params.m1_kg * drift1 + params.m2_kg * drift2  # beyond m g, with no planned acceleration
+        reaction_error[0] -= external_force_n
         indices = np.empty(len(self.node0_rows), dtype=int)
         shifts = np.empty(len(self.node0_rows))
         for i, (row, kind, value) in enumerate(self.node0_rows):
@@ -114,6 +131,62 @@ class CondensedProblem:
             else:
                 shifts[i] = input_error[int(value)]
         return indices, shifts
+
+    def predicted_corrections(
+        self, pendulum: ReconfigurablePendulum, q_nodes: np.ndarray, dq_nodes: np.ndarray, ddq_nodes: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Bound shifts that make the rows of nodes 1..N-1 exact along a predicted trajectory.
+
+        The linearised rows are wrong far from standing (the trunk bent by 0.3 rad changes the inertia and the
+        gravity torques by tens of percent). Evaluating, at each node, the exact inverse dynamics and ground
+        reaction along a trajectory the next plan will stay close to (the previous plan, moved on by the time
+        since) and moving the bounds by their difference to the linear model makes the constraints exact on
+        that trajectory, a real-time iteration on the constraints' values. ``*_nodes`` are (N-1, 4) arrays of
+        the coordinates, rates and accelerations at nodes 1..N-1.
+        """
+        params = pendulum.params
+        q, dq, ddq = q_nodes.T, dq_nodes.T, ddq_nodes.T
+        mass = mass_matrix_rows(params, q, np)
+        bias = bias_terms(params, q, dq, np)
+        generalised = [sum(mass[i][j] * ddq[j] for j in range(4)) + bias[i] for i in range(4)]
+        exact_inputs = ACTUATION_INVERSE @ np.array(generalised)  # (4, nodes)
+        deviation = (q_nodes - self.nominal_q) @ self.projection.T  # (nodes, n_free)
+        accelerations = ddq_nodes @ self.projection.T
+        linear_inputs = (self.input_constant[:, None] + self.input_from_state @ deviation.T
+                         + self.input_from_acceleration @ accelerations.T)  # fmt: skip
+        input_error = exact_inputs - linear_inputs
+        first, second = mass_accelerations(params, q, dq, ddq, np)
+        linear_reaction = self.reaction_from_acceleration @ accelerations.T
+        reaction_error = [params.m1_kg * first[i] + params.m2_kg * second[i] - linear_reaction[i] for i in (0, 1)]
+        indices, shifts = [], []
+        for node, rows in enumerate(self.node_rows[1:]):
+            for row, kind, value in rows:
+                indices.append(row)
+                if kind == "cop":
+                    shifts.append(-input_error[0, node] - params.ankle_height_m * reaction_error[0][node]
+                                  - value * reaction_error[1][node])  # fmt: skip
+                else:
+                    shifts.append(input_error[int(value), node])
+        return np.array(indices, dtype=int), np.array(shifts)
+
+    def current_rows(self, pendulum: ReconfigurablePendulum, q) -> tuple[np.ndarray, np.ndarray]:
+        """The first interval's rows of C evaluated with the inertia and Jacobians at ``q`` instead of standing.
+
+        Returns the row indices and their coefficients on the first interval's accelerations (rows x n_free):
+        together with :meth:`current_corrections` they make the first interval's constraints exact.
+        """
+        params = pendulum.params
+        selection = self.selection
+        input_rows = ACTUATION_INVERSE @ pendulum.mass_matrix(q) @ selection
+        j1, j2 = pendulum.jacobians(q)
+        reaction = (params.m1_kg * j1 + params.m2_kg * j2) @ selection
+        moment = -input_rows[0] - params.ankle_height_m * reaction[0]
+        indices = np.empty(len(self.node0_rows), dtype=int)
+        coefficients = np.empty((len(self.node0_rows), selection.shape[1]))
+        for i, (row, kind, value) in enumerate(self.node0_rows):
+            indices[i] = row
+            coefficients[i] = moment - value * reaction[1] if kind == "cop" else input_rows[int(value)]
+        return indices, coefficients
 
     @property
     def n_variables(self) -> int:
@@ -169,7 +242,7 @@ def build_problem(
     rows: list[tuple[str, np.ndarray, np.ndarray, float, float, str | None, float]] = []
     # For each row: ("cop", support bound) or ("input", input index), to evaluate it at the actual state.
     row_kinds: list[tuple[str, float]] = []
-    node0_rows: list[tuple[int, str, float]] = []
+    node_rows: list[list[tuple[int, str, float]]] = []
     # Each row: (group, coefficients on x_k (2n), on a_k (n), lower, upper, slack family, slack scale).
     cop_low, cop_high = limits.cop_range_m[0] + cop_margin_m, limits.cop_range_m[1] - cop_margin_m
     if not cop_low < cop_high:
@@ -243,11 +316,12 @@ def build_problem(
         select_a = np.zeros((n, steps * n))
         select_a[:, k * n : (k + 1) * n] = np.eye(n)
         x_from_a, x_from_x0 = psi0[2 * n * k : 2 * n * (k + 1)], phi0[2 * n * k : 2 * n * (k + 1)]
+        node_rows.append([])
         for (group, on_x, on_a, low, high, slack, scale), kind in zip(rows, row_kinds):
+            node_rows[k].append((len(blocks), *kind))
             if k == 0:
-                # The interval that starts now is evaluated at the actual state (see current_corrections).
-                node0_rows.append((len(blocks), *kind))
-                # Its CoP is physical: beyond the support the foot tips now, so it gives only as a last resort.
+                # The interval that starts now is physical: beyond the support the foot tips now, so its CoP
+                # gives only as a last resort (and it is evaluated at the actual state, see current_corrections).
                 slack = "cop_now_m" if slack == "cop_m" else slack
             add(group, on_x @ x_from_a + on_a @ select_a, on_x @ x_from_x0, low, high, slack, scale)
     for k in range(steps):
@@ -286,6 +360,7 @@ def build_problem(
     variable_lower[steps * n :] = 0.0
     return CondensedProblem(
         n_free=n, steps=steps, dt_s=dt_s, selection=selection, projection=projection, phi=phi, psi=psi,
+        nominal_q=q_star,
         hessian=0.5 * (hessian + hessian.T), gradient_from_state=gradient_from_state,
         gradient_constant=gradient_constant, constraints=constraints, lower_constant=np.array(lowers),
         upper_constant=np.array(uppers), bounds_from_state=bounds_from_state, variable_lower=variable_lower,
@@ -293,7 +368,8 @@ def build_problem(
         input_from_state=input_from_state, input_from_acceleration=input_from_acceleration,
         cop_from_state=cop_from_state, cop_from_acceleration=cop_from_acceleration, cop_constant=cop_constant,
         row_groups={name: slice(*span) for name, span in groups.items()},
-        node0_rows=node0_rows,
+        reaction_from_acceleration=reaction_from_acceleration,
+        node_rows=node_rows,
     )  # fmt: skip
 
 

@@ -7,7 +7,8 @@ import numpy as np
 from .problem import _INFINITY, CondensedProblem
 
 BACKENDS = ("proxsuite", "proxsuite-cold", "daqp", "quadprog", "osqp")
-_TOLERANCE = 1e-7
+# Absolute accuracy of the QP (row units: N m for the CoP and torque rows, rad or k for the reach rows).
+_TOLERANCE = 1e-5
 
 
 class ProxsuiteBackend:
@@ -22,11 +23,19 @@ class ProxsuiteBackend:
         self._proxqp = proxsuite.proxqp
         self.problem = problem
         n, m = problem.n_variables, problem.constraints.shape[0]
-        self.qp = proxsuite.proxqp.dense.QP(n, 0, m, True)
+        # The primal-dual factorisation is the faster one here (measured: 66 µs against 106 µs for the primal
+        # one on the full strategy's 43 x 142 problem).
+        self.qp = proxsuite.proxqp.dense.QP(n, 0, m, True, dense_backend=proxsuite.proxqp.dense.DenseBackend.PrimalDualLDLT)
         settings = self.qp.settings
         settings.eps_abs = _TOLERANCE
         settings.eps_rel = 0.0
         settings.max_iter = 200
+        # A tick must end in bounded time: ProxQP's default inner cap (1500) lets a hard tick run for seconds.
+        settings.max_iter_in = 100
+        # The slacks make every instance feasible, so an infeasibility verdict is a false alarm (it happens
+        # when warm-starting from a plan with other active constraints): turn the detection off.
+        settings.eps_primal_inf = 1e-12
+        settings.eps_dual_inf = 1e-12
         settings.initial_guess = (
             proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             if warm_start
@@ -34,14 +43,14 @@ class ProxsuiteBackend:
         )
         self._initialised = False
 
-    def solve(self, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+    def solve(self, gradient: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray):
         problem = self.problem
         if not self._initialised:
-            self.qp.init(problem.hessian, gradient, None, None, problem.constraints, lower, upper,
+            self.qp.init(problem.hessian, gradient, None, None, constraints, lower, upper,
                          problem.variable_lower, problem.variable_upper)  # fmt: skip
             self._initialised = True
         else:
-            self.qp.update(g=gradient, l=lower, u=upper)
+            self.qp.update(g=gradient, C=constraints, l=lower, u=upper)
         self.qp.solve()
         info = self.qp.results.info
         solved = info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -66,16 +75,13 @@ class QpsolversBackend:
         self._lower_rows = np.flatnonzero(problem.lower_constant > -0.5 * _INFINITY)
         bounded = np.flatnonzero(problem.variable_lower > -0.5 * _INFINITY)
         self._bound_limits = -problem.variable_lower[bounded]
-        self._inequalities = np.vstack([
-            problem.constraints[self._upper_rows],
-            -problem.constraints[self._lower_rows],
-            -np.eye(problem.n_variables)[bounded],
-        ])  # fmt: skip
+        self._bound_rows = -np.eye(problem.n_variables)[bounded]
 
-    def solve(self, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+    def solve(self, gradient: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+        inequalities = np.vstack([constraints[self._upper_rows], -constraints[self._lower_rows], self._bound_rows])
         h = np.concatenate([upper[self._upper_rows], -lower[self._lower_rows], self._bound_limits])
         options = {"eps_abs": _TOLERANCE, "eps_rel": 0.0, "polishing": True} if self.solver == "osqp" else {}
-        x = self._solve_qp(self.problem.hessian, gradient, self._inequalities, h, solver=self.solver, **options)
+        x = self._solve_qp(self.problem.hessian, gradient, inequalities, h, solver=self.solver, **options)
         return x, 0
 
 
