@@ -135,7 +135,9 @@ class BalanceController:
             if gains.shape != (model.nv - 6,):
                 raise ValueError(f"{name} must have shape ({model.nv - 6},) for {robot.name}, got {gains.shape}")
         self.ik = WholeBodyIK(robot, arms_tied=self.arms_tied, dt_s=self.tick_s, **(ik_options or {}))
-        self.mpc = None if strategy == "pd" else BalanceMPC.for_robot(robot, strategy, **(mpc_options or {}))
+        mpc_options = {"cop_margin_m": self.cop_margin_fraction * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0]),
+                       **(mpc_options or {})}  # fmt: skip
+        self.mpc = None if strategy == "pd" else BalanceMPC.for_robot(robot, strategy, **mpc_options)
         self._standing_tau = self.ik.feedforward(robot.q_standing).tau_Nm.copy()
         self.reset()
 
@@ -145,6 +147,7 @@ class BalanceController:
         q = robot.q_standing.copy() if q is None else np.array(q, dtype=float)
         self.ik.reset(robot.q_standing)
         self._configuration_ref = q.copy()
+        self._velocity_ref = np.zeros(robot.model.nv)
         self._plan: Plan | None = None
         self._ticks_since_plan = 0
         self._tick = 0
@@ -179,12 +182,12 @@ class BalanceController:
             self._fallen = True
             return self._holding("the robot leans beyond recovery", start, ControllerMode.FALLEN, state)
         if self._plan is None or self._ticks_since_plan >= self.mpc_every:
-            self._plan = self.mpc.solve(state)
+            self._plan = self.mpc.solve(self._planning_state(state))
             self._ticks_since_plan = 0
         self._ticks_since_plan += 1
         plan = self._plan
         now_s = (self._ticks_since_plan - 1) * self.tick_s
-        planned = [self._planned_sub_coms(plan, state, now_s + dt) for dt in (0.0, self.tick_s)]
+        planned = [self._planned_sub_coms(plan, state, now_s + dt) for dt in (0.0, self.tick_s, 2 * self.tick_s)]
         # The IK integrates the reference configuration, which the joint impedance holds the robot to. Its
         # sub-CoM targets move with the plan over the tick, plus a slow servo of the measured sub-CoMs onto the
         # plan (it also takes up the impedance's steady sag).
@@ -196,7 +199,17 @@ class BalanceController:
         if not (np.all(np.isfinite(result.q_ref)) and np.all(np.isfinite(result.v_ref))):
             return self._holding("the whole-body IK returned a non-finite reference", start, state=state)
         self._configuration_ref = result.q_ref
-        tau = self.ik.feedforward(result.q_ref).tau_Nm
+        self._velocity_ref = result.v_ref
+        # Feed-forward of the planned motion: the joint accelerations that give the sub-CoMs the plan's
+        # accelerations (plus a pull onto the plan), through the inverse dynamics at the measured state.
+        h = self.tick_s
+        accelerations = [(planned[2][i] - 2 * planned[1][i] + planned[0][i]) / h**2 for i in (0, 1)]
+        rates = [(planned[1][i] - planned[0][i]) / h for i in (0, 1)]
+        joint_accelerations = self.ik.accelerations(
+            q, v, accelerations[0], accelerations[1],
+            com_references=(planned[0][0], planned[0][1], rates[0], rates[1]), com_gains=self.com_servo_gains,
+        )  # fmt: skip
+        tau = self.ik.feedforward(q, v, joint_accelerations).tau_Nm
         if not np.all(np.isfinite(tau)):
             return self._holding("the feed-forward torques are not finite", start, state=state)
         self._hold = _Hold(result.q_ref[7:].copy(), result.v_ref[6:].copy(), tau.copy(), result.q_ref.copy())
@@ -208,8 +221,35 @@ class BalanceController:
             self._hold.configuration, time.perf_counter() - start,
         )  # fmt: skip
 
-    # Bandwidth (1/s) of the servo that pulls the measured sub-CoMs onto the plan.
+    # The MPC keeps the CoP this fraction of the sole's length away from the support's edges: a real foot
+    # with its CoP at the very edge starts to roll, and its contact chatters.
+    cop_margin_fraction = 0.1
+
+    # Bandwidth (1/s) of the servo that pulls the reference's sub-CoMs onto the plan.
     tracking_gain_1_s = 20.0
+    # Gains (1/s², 1/s) of the acceleration-level pull of the measured sub-CoMs onto the plan: soft enough to
+    # leave the ground contact's own vertical mode (about 20 Hz for TALOS) alone.
+    com_servo_gains = (30.0, 10.0)
+
+    # How much of the measured state's departure from the reference the MPC plans from (1: all of it).
+    measurement_blend = 1.0
+
+    def _planning_state(self, measured: PendulumState) -> dict:
+        """The pendulum state to plan from: the reference's, moved towards the measured one.
+
+        Planning from the reference keeps the MPC's loop out of the joint impedance's tracking lag (which
+        otherwise turns into a slow oscillation); the measured part brings in what the reference cannot know,
+        a push.
+        """
+        reference = self.robot.pendulum_state(self._configuration_ref, self._velocity_ref)
+        blend = self.measurement_blend
+        return {
+            plane: (
+                reference.plane(plane).q + blend * (measured.plane(plane).q - reference.plane(plane).q),
+                reference.plane(plane).dq + blend * (measured.plane(plane).dq - reference.plane(plane).dq),
+            )
+            for plane in PLANES
+        }
 
     def _planned_sub_coms(self, plan: Plan, state: PendulumState, after_s: float):
         """Lower and upper CoMs (m) the plan puts ``after_s`` after it was made."""
@@ -217,7 +257,8 @@ class BalanceController:
         for plane in PLANES:
             q_ref, dq_ref = plan.planes[plane].reference(after_s)
             references[plane] = state.plane(plane).with_coordinates(q_ref, dq_ref)
-        return self.robot.sub_coms_from_pendulum(references["sagittal"], references["frontal"])
+        # The masses' positions are planned in the sagittal plane (see plane_strategies): take its heights.
+        return self.robot.sub_coms_from_pendulum(references["sagittal"], references["frontal"], height_from="sagittal")
 
     def _holding(self, message, start, mode=ControllerMode.HOLDING, state=None) -> Command:
         """The last safe command, with zero velocity references."""

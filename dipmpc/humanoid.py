@@ -359,17 +359,22 @@ class Humanoid:
             self.upper_mass_kg,
         )  # fmt: skip
 
-    def sub_coms_from_pendulum(self, sagittal: PlanarState, frontal: PlanarState) -> tuple[np.ndarray, np.ndarray]:
+    def sub_coms_from_pendulum(
+        self, sagittal: PlanarState, frontal: PlanarState, height_from: str = "mean"
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Inverse map: the lower and upper CoM positions (m) that two planar states place.
 
-        x comes from the sagittal plane, y from the frontal one; the two planes each give a height, and the
-        mean of the two is used (they agree for a state mapped from the robot).
+        x comes from the sagittal plane, y from the frontal one. Each plane also gives a height: by default the
+        mean of the two is used (they agree for a state mapped from the robot); ``height_from="sagittal"`` takes
+        the sagittal plane's, for a controller whose mass positions are planned in that plane only.
         """
         (lower_x, lower_z), (upper_x, upper_z) = sagittal.sub_coms()
         (lower_y, lower_zf), (upper_y, upper_zf) = frontal.sub_coms()
-        lower = np.array([lower_x, lower_y, 0.5 * (lower_z + lower_zf)])
-        upper = np.array([upper_x, upper_y, 0.5 * (upper_z + upper_zf)])
-        return lower, upper
+        if height_from == "mean":
+            lower_z, upper_z = 0.5 * (lower_z + lower_zf), 0.5 * (upper_z + upper_zf)
+        elif height_from != "sagittal":
+            raise ValueError(f"height_from must be 'mean' or 'sagittal', got {height_from!r}")
+        return np.array([lower_x, lower_y, lower_z]), np.array([upper_x, upper_y, upper_z])
 
     def summary(self, q: np.ndarray | None = None) -> dict:
         """Masses, pendulum parameters and pendulum state at ``q`` (standing posture by default), for JSON."""

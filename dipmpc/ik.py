@@ -439,10 +439,10 @@ class WholeBodyIK:
 
     # --- feed-forward torques ------------------------------------------------------------------------------------
 
-    def feedforward(self, q: np.ndarray, v: np.ndarray | None = None) -> FeedForward:
-        r"""Joint torques and contact wrenches that balance the dynamics at ``(q, v)`` with zero acceleration.
+    def feedforward(self, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> FeedForward:
+        r"""Joint torques and contact wrenches that produce the acceleration ``a`` (zero by default) at ``(q, v)``.
 
-        Solves :math:`\mathrm{rnea}(q, v, 0) = S^T \tau + J_L^T f_L + J_R^T f_R` (``J`` the sole Jacobians with
+        Solves :math:`\mathrm{rnea}(q, v, a) = S^T \tau + J_L^T f_L + J_R^T f_R` (``J`` the sole Jacobians with
         world-aligned axes): the six free-flyer rows fix the total contact wrench, which is shared between the
         feet as the weighted least-norm solution
 
@@ -457,18 +457,21 @@ class WholeBodyIK:
         Args:
             q: Configuration (nq), typically the ``q_ref`` of the tick.
             v: Velocity (nv); zero when omitted (pure gravity compensation).
+            a: Acceleration (nv), e.g. that of the IK's references; zero when omitted.
 
         Numbers in, numbers out: a non-finite ``q`` or ``v`` gives non-finite torques, so check them first.
         """
         q = self._check_configuration(q)
         model, data = self._model, self._feedforward_data
-        if v is None:
+        if v is None and a is None:
             dynamics = pin.computeGeneralizedGravity(model, data, q).copy()
         else:
-            velocity = np.asarray(v, dtype=float)
-            if velocity.shape != (self._nv,):
-                raise ValueError(f"v must have shape ({self._nv},) for {self.robot.name}, got {velocity.shape}")
-            dynamics = pin.rnea(model, data, q, velocity, self._zero_acceleration).copy()
+            velocity = self._zero_acceleration if v is None else np.asarray(v, dtype=float)
+            acceleration = self._zero_acceleration if a is None else np.asarray(a, dtype=float)
+            for name, vector in (("v", velocity), ("a", acceleration)):
+                if vector.shape != (self._nv,):
+                    raise ValueError(f"{name} must have shape ({self._nv},) for {self.robot.name}, got {vector.shape}")
+            dynamics = pin.rnea(model, data, q, velocity, acceleration).copy()
         pin.jacobianCenterOfMass(model, data, q, False)
         left_frame, right_frame = self.robot.sole_frame_ids
         left_x, left_y, _ = pin.updateFramePlacement(model, data, left_frame).translation
@@ -486,6 +489,100 @@ class WholeBodyIK:
         wrenches = weighting * (base.T @ np.linalg.solve((base * weighting) @ base.T, dynamics[:6]))
         tau = dynamics[6:] - left_jacobian[:, 6:].T @ wrenches[:6] - right_jacobian[:, 6:].T @ wrenches[6:]
         return FeedForward(tau_Nm=tau, left_wrench=wrenches[:6], right_wrench=wrenches[6:], left_share=share)
+
+    # --- accelerations --------------------------------------------------------------------------------------------
+
+    def accelerations(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        lower_com_acceleration: np.ndarray,
+        upper_com_acceleration: np.ndarray,
+        posture_gains: tuple[float, float] = (25.0, 10.0),
+        trunk_gains: tuple[float, float] = (100.0, 20.0),
+        com_references: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+        com_gains: tuple[float, float] = (100.0, 20.0),
+    ) -> np.ndarray:
+        r"""Joint-space accelerations (nv) that give the sub-CoMs the accelerations asked for, feet fixed.
+
+        With ``com_references = (lower_m, upper_m, lower_m_s, upper_m_s)``, positions and velocities the sub-CoMs
+        should have now, a PD law with ``com_gains`` (1/s², 1/s) adds the pull of the actual sub-CoMs onto them.
+
+        The acceleration-level counterpart of :meth:`solve`, for the feed-forward of the planned motion:
+
+        .. math:: \min_a \sum_{i \in \{l, u\}} w_c \| J_i a + \dot J_i v - \ddot c_i \|^2
+            + w_t \| J_t a + \dot J_t v - \dot\omega_t \|^2 + w_p \| a_j - a_p \|^2
+            \quad \text{s.t.} \quad J_f a + \dot J_f v = 0,
+
+        with the trunk's angular acceleration ``ω̇_t`` and the joints' ``a_p`` from PD laws (``(stiffness 1/s²,
+        damping 1/s)`` gains) towards the trunk's reference orientation and the standing posture. Same weights
+        as :meth:`solve`; arms tied stay still. Returns accelerations in Pinocchio's tangent space (m/s², rad/s²).
+        """
+        model, data = self._model, self._feedforward_data
+        weights = self.weights
+        zero = self._zero_acceleration
+        pin.forwardKinematics(model, data, q, v, zero)
+        pin.centerOfMass(model, data, q, v, zero, True)
+        waist = self.robot.waist_joint_id
+        # centerOfMass leaves subtree accelerations in their joint's frame.
+        upper_drift = data.oMi[waist].rotation @ data.acom[waist]
+        total_drift = data.acom[0]
+        lower_drift = self._lower_from_com * total_drift - self._lower_from_upper * upper_drift
+        pin.computeJointJacobians(model, data, q)
+        lower_jacobian, upper_jacobian = self.robot.sub_com_jacobians(q)
+        lower_acceleration = np.array(lower_com_acceleration, dtype=float)
+        upper_acceleration = np.array(upper_com_acceleration, dtype=float)
+        if com_references is not None:
+            lower_ref, upper_ref, lower_rate, upper_rate = com_references
+            stiffness, damping = com_gains
+            upper_now = data.oMi[waist].act(data.com[waist])
+            lower_now = self._lower_from_com * data.com[0] - self._lower_from_upper * upper_now
+            lower_acceleration += stiffness * (lower_ref - lower_now) + damping * (lower_rate - lower_jacobian @ v)
+            upper_acceleration += stiffness * (upper_ref - upper_now) + damping * (upper_rate - upper_jacobian @ v)
+        rows, targets, row_weights = [], [], []
+        rows += [lower_jacobian, upper_jacobian]
+        targets += [lower_acceleration - lower_drift, upper_acceleration - upper_drift]
+        row_weights += [weights.lower_com_per_m2] * 3 + [weights.upper_com_per_m2] * 3
+        trunk = pin.updateFramePlacement(model, data, self.trunk_frame_id)
+        trunk_jacobian = pin.getFrameJacobian(model, data, self.trunk_frame_id, pin.LOCAL)[3:]
+        trunk_drift = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, pin.LOCAL).angular
+        trunk_velocity = pin.getFrameVelocity(model, data, self.trunk_frame_id, pin.LOCAL).angular
+        trunk_error = pin.log3(trunk.rotation.T @ self.trunk_rotation_reference)
+        stiffness, damping = trunk_gains
+        rows.append(trunk_jacobian)
+        targets.append(stiffness * trunk_error - damping * trunk_velocity - trunk_drift)
+        row_weights += [weights.trunk_per_rad2] * 3
+        tasks = np.vstack(rows)
+        task_weights = np.array(row_weights)
+        hessian = tasks.T @ (task_weights[:, None] * tasks)
+        gradient = tasks.T @ (task_weights * np.concatenate(targets))
+        stiffness, damping = posture_gains
+        posture = np.zeros(model.nv)
+        posture[6:] = stiffness * pin.difference(model, q, self.robot.q_standing)[6:] - damping * v[6:]
+        regularisation = np.full(model.nv, self._posture_weight)
+        regularisation[:6] = 1e-6
+        hessian[np.diag_indices(model.nv)] += regularisation
+        gradient += regularisation * posture
+        feet = []
+        feet_drift = []
+        for frame in self.robot.sole_frame_ids:
+            feet.append(pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED))
+            drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+            feet_drift.append(np.concatenate([drift.linear, drift.angular]))
+        if self.arms_tied:
+            for index in self.robot.arm_v_indices:
+                row = np.zeros(model.nv)
+                row[index] = 1.0
+                feet.append(row[None, :])
+                feet_drift.append(np.zeros(1))
+        constraints = np.vstack(feet)
+        n_constraints = constraints.shape[0]
+        kkt = np.zeros((model.nv + n_constraints, model.nv + n_constraints))
+        kkt[: model.nv, : model.nv] = hessian
+        kkt[: model.nv, model.nv :] = constraints.T
+        kkt[model.nv :, : model.nv] = constraints
+        right = np.concatenate([gradient, -np.concatenate(feet_drift)])
+        return np.linalg.solve(kkt, right)[: model.nv]
 
     # --- input checks --------------------------------------------------------------------------------------------
 

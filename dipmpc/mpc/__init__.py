@@ -353,7 +353,7 @@ class BalanceMPC:
 
     Args:
         params: Pendulum parameters per plane (``{"sagittal": ..., "frontal": ...}``).
-        strategy: ``"ankle"``, ``"hip"`` or ``"full"``.
+        strategy: ``"ankle"``, ``"hip"`` or ``"full"`` (see :func:`plane_strategies` for each plane's).
         horizon_s, dt_s: Horizon and interval (s).
         limits: Limits per plane.
         nominal: Standing pendulum coordinates per plane; defaults to upright with the masses mid-range.
@@ -380,11 +380,14 @@ class BalanceMPC:
         if limits is None:
             raise ValueError("BalanceMPC needs limits per plane; BalanceMPC.for_robot(robot) takes them from a robot")
         self.strategy = strategy
+        strategies = plane_strategies(strategy)
         self.mpcs = {}
         for plane in planes:
             plane_limits = limits[plane]
             q_star = nominal[plane] if nominal is not None else _upright(params[plane], plane_limits)
-            self.mpcs[plane] = PlanarMPC(params[plane], plane_limits, q_star, strategy, horizon_s, dt_s, **options)
+            self.mpcs[plane] = PlanarMPC(
+                params[plane], plane_limits, q_star, strategies[plane], horizon_s, dt_s, **options
+            )
 
     @classmethod
     def for_robot(cls, robot, strategy: str = "full", **options) -> "BalanceMPC":
@@ -411,11 +414,24 @@ class BalanceMPC:
         return Plan(plans)
 
 
+def plane_strategies(strategy: str) -> dict[str, str]:
+    """The strategy of each plane's MPC for a robot strategy.
+
+    The mass positions ``d1``, ``d2`` of the two planes are nearly the same physical quantity (the sub-CoMs'
+    heights above the ankle and hip): two MPCs moving them independently would fight over the robot's height.
+    Under ``full`` they are therefore planned in the sagittal plane only, and the frontal plane uses its leans
+    (``hip``); the other strategies are the same in both planes.
+    """
+    if strategy not in STRATEGIES:
+        raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
+    return {"sagittal": strategy, "frontal": "hip" if strategy == "full" else strategy}
+
+
 def _upright(params: PendulumParameters, limits: PlanarLimits) -> np.ndarray:
     k1, k2 = limits.reach.k1, limits.reach.k2
     return np.array([0.0, 0.0, 0.5 * (k1[0] + k1[1]) * params.l1_m, 0.5 * (k2[0] + k2[1]) * params.l2_m])
 
 
 __all__ = [
-    "BACKENDS", "BalanceMPC", "DisturbanceObserver", "MPCWeights", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
+    "BACKENDS", "BalanceMPC", "DisturbanceObserver", "MPCWeights", "plane_strategies", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
 ]  # fmt: skip
