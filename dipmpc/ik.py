@@ -521,15 +521,18 @@ class WholeBodyIK:
         model, data = self._model, self._feedforward_data
         weights = self.weights
         zero = self._zero_acceleration
+        waist = self.robot.waist_joint_id
+        # One pass gives the joint Jacobians (for the frames below) and the sub-CoM Jacobians; it is done first
+        # because it recomputes the kinematics without velocity, which the drifts below need.
+        com_jacobian = pin.jacobianCenterOfMass(model, data, q, True).copy()
+        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
+        lower_jacobian = self._lower_from_com * com_jacobian - self._lower_from_upper * upper_jacobian
         pin.forwardKinematics(model, data, q, v, zero)
         pin.centerOfMass(model, data, q, v, zero, True)
-        waist = self.robot.waist_joint_id
         # centerOfMass leaves subtree accelerations in their joint's frame.
         upper_drift = data.oMi[waist].rotation @ data.acom[waist]
-        total_drift = data.acom[0]
+        total_drift = data.acom[0].copy()
         lower_drift = self._lower_from_com * total_drift - self._lower_from_upper * upper_drift
-        pin.computeJointJacobians(model, data, q)
-        lower_jacobian, upper_jacobian = self.robot.sub_com_jacobians(q)
         lower_acceleration = np.array(lower_com_acceleration, dtype=float)
         upper_acceleration = np.array(upper_com_acceleration, dtype=float)
         if com_references is not None:
