@@ -1,0 +1,95 @@
+"""The robot-loop controller in MuJoCo: it stands, never returns NaN, and holds safely on bad input."""
+
+import numpy as np
+import pytest
+from conftest import cached_robot
+
+from dipmpc.controller import BalanceController, ControllerMode
+from dipmpc.sim import Simulation
+
+STAND_S = 2.0
+
+
+def run(robot, controller, seconds, push_n=None, push_at_s=0.5):
+    simulation = Simulation(robot)
+    simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
+    simulation.reset()
+    controller.reset()
+    commands = []
+    for tick in range(int(round(seconds / simulation.timestep_s))):
+        if push_n is not None and tick == int(round(push_at_s / simulation.timestep_s)):
+            simulation.anchor_feet()
+            simulation.push(np.asarray(push_n, dtype=float), 0.1)
+        command = controller.step(simulation.q, simulation.v)
+        commands.append(command)
+        simulation.step(command.tau_ff, command.q_ref, command.v_ref)
+        if simulation.fallen:
+            break
+    return simulation, commands
+
+
+@pytest.mark.parametrize("strategy", ["pd", "ankle", "hip", "full"])
+@pytest.mark.parametrize("robot_name", ["talos", "g1"])
+def test_robot_stands_still_under_every_strategy(robot_name, strategy):
+    robot = cached_robot(robot_name)
+    simulation, commands = run(robot, BalanceController(robot, strategy), STAND_S)
+    assert not simulation.fallen, simulation.fall_reason
+    assert not simulation.stepped
+    standing = robot.pendulum_state(robot.q_standing).sagittal
+    final = robot.pendulum_state(simulation.q).sagittal
+    assert abs(final.theta1_rad - standing.theta1_rad) < 0.01
+    assert all(command.status.ok for command in commands)
+    assert all(np.all(np.isfinite(c.tau_ff)) and np.all(np.isfinite(c.q_ref)) for c in commands)
+
+
+def test_full_recovers_a_moderate_push_and_comes_back():
+    robot = cached_robot("talos")
+    simulation, commands = run(robot, BalanceController(robot, "full"), 3.0, push_n=[120.0, 0.0, 0.0])
+    assert not simulation.fallen and not simulation.stepped
+    leans = [c.pendulum.sagittal.theta1_rad for c in commands if c.pendulum is not None]
+    standing = robot.pendulum_state(robot.q_standing).sagittal.theta1_rad
+    assert max(leans) > standing + 0.005  # the push did something
+    assert abs(leans[-1] - standing) < 0.01  # ... and the robot came back
+
+
+def test_bad_numbers_give_a_held_safe_command_not_nan():
+    robot = cached_robot("g1")
+    controller = BalanceController(robot, "full")
+    good = controller.step(robot.q_standing, np.zeros(robot.model.nv))
+    q = robot.q_standing.copy()
+    q[10] = np.nan
+    held = controller.step(q, np.zeros(robot.model.nv))
+    assert held.status.mode == ControllerMode.HOLDING and "not finite" in held.status.message
+    assert np.array_equal(held.q_ref, good.q_ref)
+    assert np.all(np.isfinite(held.tau_ff)) and np.all(held.v_ref == 0.0)
+    v = np.full(robot.model.nv, np.inf)
+    assert controller.step(robot.q_standing, v).status.mode == ControllerMode.HOLDING
+
+
+def test_programming_mistakes_raise_clear_errors():
+    robot = cached_robot("g1")
+    with pytest.raises(ValueError, match="unknown strategy 'lip'"):
+        BalanceController(robot, "lip")
+    controller = BalanceController(robot, "ankle")
+    with pytest.raises(ValueError, match="shapes"):
+        controller.step(robot.q_standing[:-1], np.zeros(robot.model.nv))
+
+
+def test_a_robot_leaning_beyond_recovery_is_reported_fallen():
+    robot = cached_robot("talos")
+    controller = BalanceController(robot, "hip")
+    q = robot.q_standing.copy()
+    # Tip the whole robot forward about the ankle line by 45 degrees.
+    angle = np.pi / 4
+    q[3:7] = [0.0, np.sin(angle / 2), 0.0, np.cos(angle / 2)]
+    command = controller.step(q, np.zeros(robot.model.nv))
+    assert command.status.mode == ControllerMode.FALLEN
+    assert np.all(np.isfinite(command.tau_ff))
+
+
+def test_tied_arms_keep_their_standing_angles():
+    robot = cached_robot("talos")
+    simulation, commands = run(robot, BalanceController(robot, "full", arms_tied=True), 1.5, push_n=[100.0, 0, 0])
+    arm_q = [robot.model.idx_qs[j] - 7 for j in robot.arm_joint_ids if robot.model.nqs[j] == 1]
+    for command in commands:
+        assert np.allclose(command.q_ref[arm_q], robot.q_standing[7:][arm_q], atol=1e-9)
