@@ -236,6 +236,40 @@ def _command_push(args) -> int:
     )  # fmt: skip
 
 
+def _add_demo(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "demo", help="the whole pipeline on defaults: map a robot, push it in MuJoCo under the full controller"
+    )
+    parser.add_argument("--robot", default="talos", help="configured robot name, robot config or URDF (default: talos)")
+    parser.add_argument("--strategy", default="full", help="balance controller (default: full)")
+    parser.add_argument(
+        "--fraction", type=float, default=0.5,
+        help="push impulse as a fraction of the robot's analytic ankle bound, forward (default: 0.5)",
+    )  # fmt: skip
+    parser.add_argument("--out", default="results/demo", metavar="DIR", help="where the plot and the recording go")
+    parser.set_defaults(run=_command_demo)
+
+
+def _command_demo(args) -> int:
+    from pathlib import Path
+
+    from . import load_robot
+    from .bounds import ankle_bound_ns, push_geometry
+    from .push import push_command
+
+    robot = load_robot(args.robot)
+    _command_pendulum(argparse.Namespace(robot=args.robot, q=None, posture=None, json=False))
+    impulse = round(args.fraction * ankle_bound_ns(push_geometry(robot, "forward")), 1)
+    out = Path(args.out)
+    print(f"\npushing {robot.name} forward with {impulse} N s ({args.fraction:g} of its analytic ankle bound), "
+          f"strategy {args.strategy}:")  # fmt: skip
+    status = push_command(
+        robot, args.strategy, impulse, "forward", plot_path=str(out / "push.png"), html_path=str(out / "push.html")
+    )
+    print(f"\nwrote {out / 'push.png'} and {out / 'push.html'} (open it in a browser to replay the push)")
+    return status
+
+
 def _add_bench(subparsers) -> None:
     from .bench.push_recovery import (
         DEFAULT_DIRECTIONS, DEFAULT_OUT_DIR, DEFAULT_RESOLUTION_NS, DEFAULT_ROBOTS, STRATEGY_CELLS,
@@ -287,7 +321,7 @@ def _command_bench_push(args) -> int:
     return 0
 
 
-COMMANDS: list[Callable] = [_add_robots, _add_pendulum, _add_analyze, _add_reach, _add_viz, _add_push, _add_bench]
+COMMANDS: list[Callable] = [_add_demo, _add_robots, _add_pendulum, _add_analyze, _add_reach, _add_viz, _add_push, _add_bench]
 
 
 def build_parser() -> argparse.ArgumentParser:
