@@ -46,7 +46,7 @@ class ReachRanges:
 
     ``k1``, ``k2`` are normalised mass positions ``d / l``; ``theta1_rad`` is the lean of rod 1 and
     ``hip_angle_rad`` the angle of rod 2 relative to rod 1 (``θ2 - θ1``). Written in the robot configuration in
-    degrees; conservative guesses until measured with whole-body IK sweeps.
+    degrees, as measured by whole-body IK sweeps (``dipmpc reach ROBOT --write``).
     """
 
     k1: tuple[float, float]
