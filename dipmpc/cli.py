@@ -222,6 +222,11 @@ def _add_push(subparsers) -> None:
     parser.add_argument("--observe", type=float, default=DEFAULT_OBSERVE_S, help="watching after the push (s)")
     parser.add_argument("--plot", metavar="FILE", help="also plot CoM, CoP, leans, k and the push into a PNG")
     parser.add_argument("--html", metavar="FILE", help="also record the trial into a self-contained HTML file")
+    parser.add_argument("--viz", action="store_true", help="show it live in meshcat on localhost (prints its URL)")
+    parser.add_argument(
+        "--viz-wait", type=float, default=0.0, metavar="SECONDS",
+        help="with --viz, keep serving this long after the trial, replaying it (default: 0)",
+    )  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.set_defaults(run=_command_push)
 
@@ -230,10 +235,19 @@ def _command_push(args) -> int:
     from . import load_robot
     from .push import push_command
 
-    return push_command(
-        load_robot(args.robot), args.strategy, args.impulse, args.direction, args.duration, args.arms_tied,
-        settle_s=args.settle, observe_s=args.observe, as_json=args.json, plot_path=args.plot, html_path=args.html,
-    )  # fmt: skip
+    if not (math.isfinite(args.viz_wait) and args.viz_wait >= 0.0):
+        raise DipmpcError(f"--viz-wait must be a non-negative number of seconds, got {args.viz_wait:g}")
+    if args.viz_wait and not args.viz:
+        raise DipmpcError("--viz-wait needs --viz")
+    try:
+        return push_command(
+            load_robot(args.robot), args.strategy, args.impulse, args.direction, args.duration, args.arms_tied,
+            settle_s=args.settle, observe_s=args.observe, as_json=args.json, plot_path=args.plot, html_path=args.html,
+            viz=args.viz, viz_wait_s=args.viz_wait,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130
 
 
 def _add_demo(subparsers) -> None:

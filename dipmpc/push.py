@@ -405,15 +405,23 @@ def push_command(
     as_json: bool = False,
     plot_path: str | None = None,
     html_path: str | None = None,
+    viz: bool = False,
+    viz_wait_s: float = 0.0,
 ) -> int:
     """``dipmpc push``: run one trial with a progress bar on stderr, print its result (a report, or JSON), and
-    optionally plot it (:func:`dipmpc.viz.plot_push_log`) and record it into an HTML file
-    (:class:`dipmpc.viz.Recorder`)."""
+    optionally plot it (:func:`dipmpc.viz.plot_push_log`), record it into an HTML file
+    (:class:`dipmpc.viz.Recorder`) and show it live (``viz``: a meshcat server on localhost whose URL is printed,
+    kept serving ``viz_wait_s`` seconds after the trial, replaying it; it ends with the command, also on an error
+    or Ctrl-C)."""
+    import contextlib
     import json
     import sys
 
     from tqdm import tqdm
 
+    if not (math.isfinite(viz_wait_s) and viz_wait_s >= 0.0):
+        raise ValueError(f"viz_wait_s must be a non-negative duration in seconds, got {viz_wait_s!r}")
+    notes = sys.stderr if as_json else sys.stdout
     total_s = settle_s + duration_s + observe_s
     callbacks = []
     recorder = None
@@ -429,36 +437,119 @@ def push_command(
                          push=Push(tick.push_point_m, tick.push_force_n) if pushing else None)  # fmt: skip
 
         callbacks.append(record)
-    with tqdm(total=round(total_s, 3), unit="s", desc=f"simulating {robot.name}", file=sys.stderr, leave=False,
-              bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]") as bar:  # fmt: skip
-        update_every_s = 0.05
+    with contextlib.ExitStack() as cleanup:
+        live = None
+        if viz:
+            live = cleanup.enter_context(_LiveView(robot))
+            print(f"meshcat viewer of {robot.name}: {live.viewer.url}", file=notes, flush=True)
+            callbacks.append(live.show)
+        bar_format = "{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]"
+        with tqdm(total=round(total_s, 3), unit="s", desc=f"simulating {robot.name}", file=sys.stderr, leave=False,
+                  bar_format=bar_format) as bar:  # fmt: skip
+            update_every_s = 0.05
 
-        def progress(tick: PushTick) -> None:
-            if tick.time_s - bar.n >= update_every_s:
-                bar.update(tick.time_s - bar.n)
+            def progress(tick: PushTick) -> None:
+                if tick.time_s - bar.n >= update_every_s:
+                    bar.update(tick.time_s - bar.n)
 
-        callbacks.append(progress)
+            callbacks.append(progress)
 
-        def on_tick(tick: PushTick) -> None:
-            for callback in callbacks:
-                callback(tick)
+            def on_tick(tick: PushTick) -> None:
+                for callback in callbacks:
+                    callback(tick)
 
-        result = run_push(
-            robot, strategy, impulse_ns, direction, duration_s, arms_tied, settle_s=settle_s, observe_s=observe_s,
-            log_period_s=PLOT_LOG_PERIOD_S if plot_path is not None else None, on_tick=on_tick,
-        )  # fmt: skip
-    written = []
-    if plot_path is not None:
-        from .viz import plot_push_log
+            result = run_push(
+                robot, strategy, impulse_ns, direction, duration_s, arms_tied, settle_s=settle_s,
+                observe_s=observe_s, log_period_s=PLOT_LOG_PERIOD_S if plot_path is not None else None,
+                on_tick=on_tick,
+            )  # fmt: skip
+        written = []
+        if plot_path is not None:
+            from .viz import plot_push_log
 
-        written.append(plot_push_log(result.log, plot_path))
-    if recorder is not None:
-        written.append(recorder.write_html(html_path))
-    notes = sys.stderr if as_json else sys.stdout
-    if as_json:
-        print(json.dumps(result.as_dict(), indent=2))
-    else:
-        print(format_result(result, com_height_m=float(robot.com(robot.q_standing)[2])))
-    for path in written:
-        print(f"wrote {path}", file=notes)
+            written.append(plot_push_log(result.log, plot_path))
+        if recorder is not None:
+            written.append(recorder.write_html(html_path))
+        if as_json:
+            print(json.dumps(result.as_dict(), indent=2))
+        else:
+            print(format_result(result, com_height_m=float(robot.com(robot.q_standing)[2])))
+        for path in written:
+            print(f"wrote {path}", file=notes)
+        if live is not None and viz_wait_s > 0.0:
+            try:  # a Ctrl-C right after the notice, too, only ends the replay
+                print(f"replaying the trial in the viewer for {viz_wait_s:g} s (Ctrl-C stops)", file=notes, flush=True)
+                live.replay(viz_wait_s)
+            except KeyboardInterrupt:
+                print("stopped", file=notes)
     return 0
+
+
+class _LiveView:
+    """``dipmpc push --viz``: a :class:`dipmpc.viz.Viewer` fed a trial's ticks at the animation rate.
+
+    :meth:`show` takes every tick but sends a frame only when one is due (``DEFAULT_FPS`` frames per second of
+    simulated time, and whenever the push starts or ends, so that a push shorter than a frame still shows):
+    a frame costs about 10 ms, a tick about 1 ms. The frames sent are kept for :meth:`replay`. While the view is
+    open, ``kill`` (SIGTERM) stops the command as Ctrl-C does, so that the viewer's server ends with it rather than
+    outliving it.
+    """
+
+    def __init__(self, robot: Humanoid):
+        from .viz import Viewer
+        from .viz.recording import DEFAULT_FPS
+
+        self.frame_period_s = 1.0 / DEFAULT_FPS
+        self.viewer = Viewer(robot)
+        self._frames: list[tuple[float, dict]] = []
+        self._next_time_s = -math.inf
+        self._pushing = False
+        self._previous_sigterm = None
+
+    def show(self, tick: PushTick) -> None:
+        """Show ``tick`` if a frame is due."""
+        from .viz import Push
+
+        pushing = bool(tick.push_force_n.any())
+        if tick.time_s < self._next_time_s - 1e-9 and pushing == self._pushing:
+            return
+        shown = {
+            "q": tick.q, "v": tick.v, "cop_m": tick.cop_m, "pendulum": tick.pendulum,
+            "push": Push(tick.push_point_m, tick.push_force_n) if pushing else None,
+        }  # fmt: skip
+        self.viewer.show(**shown)
+        self._frames.append((tick.time_s, shown))
+        self._pushing = pushing
+        # Frames on a fixed grid of simulated time: a 1 ms tick does not divide a frame, so counting a frame from the
+        # tick it was shown at would drift to a lower rate.
+        self._next_time_s = (math.floor(tick.time_s / self.frame_period_s + 1e-6) + 1) * self.frame_period_s
+
+    def replay(self, seconds: float) -> None:
+        """Show the frames shown so far again in real time, over and over, for ``seconds`` (s)."""
+        deadline = time.monotonic() + seconds
+        first_s = self._frames[0][0]
+        while True:
+            start = time.monotonic()
+            for time_s, shown in self._frames:
+                time.sleep(max(0.0, min(start + time_s - first_s, deadline) - time.monotonic()))
+                if time.monotonic() >= deadline:
+                    return
+                self.viewer.show(**shown)
+
+    def __enter__(self) -> "_LiveView":
+        import signal
+        import threading
+
+        # Signal handlers can only be set from the main thread; elsewhere SIGTERM keeps its default.
+        if threading.current_thread() is threading.main_thread():
+            self._previous_sigterm = signal.signal(signal.SIGTERM, signal.default_int_handler)
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        import signal
+
+        try:
+            self.viewer.close()
+        finally:
+            if self._previous_sigterm is not None:
+                signal.signal(signal.SIGTERM, self._previous_sigterm)
