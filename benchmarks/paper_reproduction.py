@@ -4,7 +4,10 @@ Each clip is played on DeepMimic's humanoid (``dipmpc.mocap``) with the arms as 
 neutral (``tied``); the indicators (``dipmpc.analysis``) are printed beside the paper's values, with where and why
 they differ, and the four figures are written as PNG. Needs pybullet (``pip install -e .[mocap]``).
 
-    python benchmarks/paper_reproduction.py [--out results/paper] [--json FILE] [--plane sagittal|frontal]
+A second table follows Table 1: the same indicators on a simulated push (``dipmpc.analysis.push``): TALOS under
+the full controller, pushed forward with 15 N s, arms free and arms tied (about 15 s; ``--no-push`` skips it).
+
+    python benchmarks/paper_reproduction.py [--out results/paper] [--json FILE] [--plane sagittal|frontal] [--no-push]
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from dipmpc import load_robot
 from dipmpc.analysis import paper
+from dipmpc.analysis import push as push_analysis
 from dipmpc.analysis.figures import write_figures
 from dipmpc.atomic import write_json_atomic
 
@@ -26,6 +31,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("results/paper"), help="folder for the four PNG figures")
     parser.add_argument("--json", type=Path, help="write the rows to this JSON file")
     parser.add_argument("--plane", choices=("sagittal", "frontal"), default="sagittal", help="plane of the rods")
+    parser.add_argument("--no-push", action="store_true", help="skip the table of the simulated push")
     args = parser.parse_args(argv)
     motions, rows = paper.analyse(
         paper.PAPER_CONDITIONS, plane=args.plane, progress=lambda items: tqdm(items, desc="clips", leave=False)
@@ -34,6 +40,13 @@ def main(argv=None) -> int:
     print("\nWhere and why these differ from the paper:")
     for note in paper.explain_differences(rows):
         print(textwrap.fill(note, 116, initial_indent="- ", subsequent_indent="  "))
+    if not args.no_push:
+        _, push_rows = push_analysis.analyse_push(
+            load_robot(push_analysis.DEFAULT_ROBOT), push_analysis.DEFAULT_STRATEGY, push_analysis.DEFAULT_IMPULSE_NS,
+            push_analysis.DEFAULT_DIRECTION, progress=lambda items: tqdm(items, desc="push trials", leave=False),
+        )  # fmt: skip
+        print()
+        print(push_analysis.format_push_table(push_rows))
     natural_gait = paper.movement_label("walk", "free")
     for path in write_figures(motions, args.out, lean_and_k=natural_gait):
         print(f"wrote {path}")

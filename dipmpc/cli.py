@@ -101,14 +101,30 @@ def _command_pendulum(args) -> int:
 
 
 def _add_analyze(subparsers) -> None:
+    from .analysis import push as push_analysis
+    from .controller import STRATEGIES
+
     parser = subparsers.add_parser(
-        "analyze", help="the paper's reconfiguration indicators (Table 1, Fig. 4-7) on a DeepMimic mocap clip"
+        "analyze", help="the paper's reconfiguration indicators (Table 1, Fig. 4-7) on a DeepMimic mocap clip or, "
+                        "with --push, on a simulated push",
+    )  # fmt: skip
+    parser.add_argument(
+        "clip", nargs="?", help="clip name (walk, run, or any humanoid3d_<name> of pybullet_data) or clip file"
     )
-    parser.add_argument("clip", help="clip name (walk, run, or any humanoid3d_<name> of pybullet_data) or clip file")
     parser.add_argument("--arms", choices=("free", "tied"), help="arms as recorded or held at neutral (default: both)")
-    parser.add_argument("--plane", choices=("sagittal", "frontal"), default="sagittal", help="plane of the rods")
+    parser.add_argument("--plane", choices=("sagittal", "frontal"), default="sagittal",
+                        help="plane of the rods (a push's is the one of its direction)")  # fmt: skip
     parser.add_argument("--out", help="also write the paper's figures 4-7 as PNG files into this folder")
     parser.add_argument("--json", action="store_true", help="print the result rows as JSON instead of a table")
+    push = parser.add_argument_group("a simulated push instead of a clip (arms tied: locked by the controller)")
+    push.add_argument("--push", metavar="ROBOT", help="push this robot once per arm condition, from standing")
+    push.add_argument("--impulse", type=float, default=push_analysis.DEFAULT_IMPULSE_NS, metavar="J",
+                      help=f"impulse of the push (N s, default: {push_analysis.DEFAULT_IMPULSE_NS:g})")  # fmt: skip
+    push.add_argument("--direction", type=_push_direction, default=push_analysis.DEFAULT_DIRECTION,
+                      help="forward, backward, left, right or degrees from +x toward +y; sets the plane "
+                           f"(default: {push_analysis.DEFAULT_DIRECTION})")  # fmt: skip
+    push.add_argument("--strategy", choices=STRATEGIES, default=push_analysis.DEFAULT_STRATEGY,
+                      help=f"balance controller (default: {push_analysis.DEFAULT_STRATEGY})")  # fmt: skip
     parser.set_defaults(run=_command_analyze)
 
 
@@ -117,6 +133,12 @@ def _command_analyze(args) -> int:
 
     from .analysis import paper
 
+    if args.clip is not None and args.push is not None:
+        raise DipmpcError(f"give a clip or --push ROBOT, not both (got {args.clip!r} and --push {args.push})")
+    if args.clip is None and args.push is None:
+        raise DipmpcError("give a clip (walk, run, ... or a clip file) or --push ROBOT")
+    if args.push is not None:
+        return _analyze_push(args)
     motions, rows = paper.analyse(paper.conditions_for(args.clip, args.arms), plane=args.plane)
     paths = []
     if args.out:
@@ -133,6 +155,24 @@ def _command_analyze(args) -> int:
         print(textwrap.fill(note, 116, initial_indent="- ", subsequent_indent="  "))
     for path in paths:
         print(f"wrote {path}")
+    return 0
+
+
+def _analyze_push(args) -> int:
+    """``dipmpc analyze --push ROBOT``: the indicators of one push per arm condition (the plane is the push's)."""
+    from . import load_robot
+    from .analysis.push import PUSH_ARMS, analyse_push, format_push_table, push_label
+
+    motions, rows = analyse_push(load_robot(args.push), args.strategy, args.impulse, args.direction,
+                                 PUSH_ARMS if args.arms is None else (args.arms,))  # fmt: skip
+    paths = []
+    if args.out:
+        from .analysis.figures import write_figures
+
+        paths = write_figures(motions, args.out, lean_and_k=push_label("free") if args.arms != "tied" else None)
+    print(json.dumps(rows, indent=2) if args.json else format_push_table(rows))
+    for path in paths:
+        print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
 

@@ -1,5 +1,7 @@
 """The paper's analysis of a motion: reconfiguration indicators (:mod:`.indicators`), its figures
-(:mod:`.figures`, imported on demand because it loads matplotlib) and its published values (:mod:`.paper`)."""
+(:mod:`.figures`, imported on demand because it loads matplotlib), its published values (:mod:`.paper`) and the
+same indicators on a simulated push with the arms free and tied (:mod:`.push`, imported on demand because it
+runs the MuJoCo simulation)."""
 
 from .indicators import (
     COORDINATES,
