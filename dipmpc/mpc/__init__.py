@@ -256,6 +256,10 @@ class PlanarMPC:
         nonlinear inverse dynamics at the actual state.
         """
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            # Nothing sensible to realise: the inputs that hold the standing pendulum still.
+            self.solve(q, dq)
+            return self.pendulum.inverse_dynamics(self.nominal_q, np.zeros(4), np.zeros(4))
         force = self.observer.update(q, dq)
         servo = self.servo_acceleration(q, dq)
         plan = self.solve(q, dq, force, servo)

@@ -38,7 +38,9 @@ _SELECTIONS = {
 # Slack families: how much each group of soft constraints had to give, in the unit given. ``cop_now_m`` is the
 # CoP of the interval that starts now (beyond it the foot tips at once), ``cop_m`` that of later intervals.
 SLACKS = ("cop_now_m", "cop_m", "capture_m", "reach")
-# Large enough that slack is used only when nothing else works (exact-penalty regime); the CoP now gives last.
+# Large so that slack is used only when nothing else works; the CoP now gives last. One slack covers a family's
+# rows over the whole horizon, so the penalty is exact only above the sum of their multipliers, measured up to 9e5
+# after large pushes: there a plan may take a few mm of CoP slack it could avoid (tests/test_mpc.py, issue 4).
 _SLACK_LINEAR_WEIGHT = 1e5
 _SLACK_QUADRATIC_WEIGHT = 1e3
 _SLACK_PRIORITY = {"cop_now_m": 100.0}

@@ -29,7 +29,7 @@ class ProxsuiteBackend:
         settings = self.qp.settings
         settings.eps_abs = _TOLERANCE
         settings.eps_rel = 0.0
-        settings.max_iter = 200
+        settings.max_iter = 1000
         # A tick must end in bounded time: ProxQP's default inner cap (1500) lets a hard tick run for seconds.
         settings.max_iter_in = 100
         # The slacks make every instance feasible, so an infeasibility verdict is a false alarm (it happens
@@ -80,7 +80,11 @@ class QpsolversBackend:
     def solve(self, gradient: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray):
         inequalities = np.vstack([constraints[self._upper_rows], -constraints[self._lower_rows], self._bound_rows])
         h = np.concatenate([upper[self._upper_rows], -lower[self._lower_rows], self._bound_limits])
-        options = {"eps_abs": _TOLERANCE, "eps_rel": 0.0, "polishing": True} if self.solver == "osqp" else {}
+        # OSQP stops at its iteration cap unless given a relative tolerance too (then it polishes to the solution).
+        options = (
+            {"eps_abs": _TOLERANCE, "eps_rel": _TOLERANCE, "max_iter": 20000, "polishing": True}
+            if self.solver == "osqp" else {}
+        )  # fmt: skip
         x = self._solve_qp(self.problem.hessian, gradient, inequalities, h, solver=self.solver, **options)
         return x, 0
 
