@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 import dipmpc
 from dipmpc.atomic import write_json_atomic
+from dipmpc.bench.search import ImpulseSearch
 from dipmpc.bounds import DIRECTIONS, ankle_bound_ns, ankle_hip_bound_ns, direction_plane, push_geometry
 from dipmpc.limits import planar_limits
 from dipmpc.mpc import PlanarMPC
@@ -48,15 +49,12 @@ def recovers(params, limits, nominal, strategy, impulse_ns, sign, height_m) -> b
     return run.survived
 
 
-def largest_recovered(predicate, high: float, resolution: float) -> float:
-    """Bisection for the largest impulse in [0, high] that passes (``high`` is grown until it fails)."""
-    low = 0.0
-    while predicate(high):
-        low, high = high, 2.0 * high
-    while high - low > resolution:
-        middle = 0.5 * (low + high)
-        low, high = (middle, high) if predicate(middle) else (low, middle)
-    return low
+def largest_recovered(predicate, guesses_ns) -> float:
+    """J_max by the benchmark's bisection (:class:`dipmpc.bench.search.ImpulseSearch`), bracketed from ``guesses_ns``."""
+    search = ImpulseSearch(guesses_ns, RESOLUTION_NS)
+    while (impulse := search.next_impulse_ns()) is not None:
+        search.record(impulse, predicate(impulse))
+    return search.j_max_ns
 
 
 def main(argv=None) -> int:
@@ -80,8 +78,7 @@ def main(argv=None) -> int:
         optimum = largest_recoverable_push(params, limits, nominal, strategy, height, sign, DURATION_S)
         j_max = largest_recovered(
             lambda j: recovers(params, limits, nominal, strategy, j, sign, height),
-            max(1.0, 0.5 * optimum.impulse_ns),
-            RESOLUTION_NS,
+            [ankle_bound_ns(geometry, DURATION_S), max(RESOLUTION_NS, optimum.impulse_ns)],
         )
         rows.append({
             "robot": robot_name,

@@ -147,7 +147,6 @@ class BalanceController:
         q = robot.q_standing.copy() if q is None else np.array(q, dtype=float)
         self.ik.reset(robot.q_standing)
         self._configuration_ref = q.copy()
-        self._velocity_ref = np.zeros(robot.model.nv)
         self._plan: Plan | None = None
         self._ticks_since_plan = 0
         self._tick = 0
@@ -182,7 +181,7 @@ class BalanceController:
             self._fallen = True
             return self._holding("the robot leans beyond recovery", start, ControllerMode.FALLEN, state)
         if self._plan is None or self._ticks_since_plan >= self.mpc_every:
-            self._plan = self.mpc.solve(self._planning_state(state))
+            self._plan = self.mpc.solve(state)
             self._ticks_since_plan = 0
         self._ticks_since_plan += 1
         plan = self._plan
@@ -199,7 +198,6 @@ class BalanceController:
         if not (np.all(np.isfinite(result.q_ref)) and np.all(np.isfinite(result.v_ref))):
             return self._holding("the whole-body IK returned a non-finite reference", start, state=state)
         self._configuration_ref = result.q_ref
-        self._velocity_ref = result.v_ref
         # Feed-forward of the planned motion: the joint accelerations that give the sub-CoMs the plan's
         # accelerations (plus a pull onto the plan), through the inverse dynamics at the measured state.
         h = self.tick_s
@@ -230,26 +228,6 @@ class BalanceController:
     # Gains (1/s², 1/s) of the acceleration-level pull of the measured sub-CoMs onto the plan: soft enough to
     # leave the ground contact's own vertical mode (about 20 Hz for TALOS) alone.
     com_servo_gains = (30.0, 10.0)
-
-    # How much of the measured state's departure from the reference the MPC plans from (1: all of it).
-    measurement_blend = 1.0
-
-    def _planning_state(self, measured: PendulumState) -> dict:
-        """The pendulum state to plan from: the reference's, moved towards the measured one.
-
-        Planning from the reference keeps the MPC's loop out of the joint impedance's tracking lag (which
-        otherwise turns into a slow oscillation); the measured part brings in what the reference cannot know,
-        a push.
-        """
-        reference = self.robot.pendulum_state(self._configuration_ref, self._velocity_ref)
-        blend = self.measurement_blend
-        return {
-            plane: (
-                reference.plane(plane).q + blend * (measured.plane(plane).q - reference.plane(plane).q),
-                reference.plane(plane).dq + blend * (measured.plane(plane).dq - reference.plane(plane).dq),
-            )
-            for plane in PLANES
-        }
 
     def _planned_sub_coms(self, plan: Plan, state: PendulumState, after_s: float):
         """Lower and upper CoMs (m) the plan puts ``after_s`` after it was made."""

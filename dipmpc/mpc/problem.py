@@ -92,7 +92,6 @@ class CondensedProblem:
     cop_from_state: np.ndarray  # linearised CoP: p = cop_constant + ...
     cop_from_acceleration: np.ndarray
     cop_constant: float
-    row_groups: dict[str, slice] = field(default_factory=dict)
     reaction_from_acceleration: np.ndarray = None  # (2 x n_free): ground reaction per acceleration at standing
     # Per node k of the horizon, its rows of the kinds that depend on the dynamics: (row, "cop", support bound)
     # or (row, "input", input index).
@@ -241,11 +240,11 @@ def build_problem(
     cop_from_state = -input_from_state[0] / weight_n
     cop_from_acceleration = (moment_from_acceleration + input_constant[0] / weight_n * reaction_from_acceleration[1]) / weight_n
 
-    rows: list[tuple[str, np.ndarray, np.ndarray, float, float, str | None, float]] = []
+    rows: list[tuple[np.ndarray, np.ndarray, float, float, str | None, float]] = []
     # For each row: ("cop", support bound) or ("input", input index), to evaluate it at the actual state.
     row_kinds: list[tuple[str, float]] = []
     node_rows: list[list[tuple[int, str, float]]] = []
-    # Each row: (group, coefficients on x_k (2n), on a_k (n), lower, upper, slack family, slack scale).
+    # Each row: (coefficients on x_k (2n), on a_k (n), lower, upper, slack family, slack scale).
     cop_low, cop_high = limits.cop_range_m[0] + cop_margin_m, limits.cop_range_m[1] - cop_margin_m
     if not cop_low < cop_high:
         raise ValueError(f"cop_margin_m = {cop_margin_m} leaves no support in {limits.cop_range_m}")
@@ -256,9 +255,9 @@ def build_problem(
         constant = input_constant[0] + bound * weight_n
         # The slack is in metres of CoP: one metre is a moment of m g.
         if sign > 0:
-            rows.append(("cop", state_part, coefficients_a, -_INFINITY, constant, "cop_m", -weight_n))
+            rows.append((state_part, coefficients_a, -_INFINITY, constant, "cop_m", -weight_n))
         else:
-            rows.append(("cop", state_part, coefficients_a, constant, _INFINITY, "cop_m", weight_n))
+            rows.append((state_part, coefficients_a, constant, _INFINITY, "cop_m", weight_n))
         row_kinds.append(("cop", bound))
     input_rows = [(0, limits.ankle_torque_max_nm), (1, limits.hip_torque_max_nm)] if strategy != "ankle" else [
         (0, limits.ankle_torque_max_nm)]  # fmt: skip
@@ -269,7 +268,7 @@ def build_problem(
         if math.isinf(high):
             continue
         rows.append((
-            "input", np.concatenate([input_from_state[index], np.zeros(n)]), input_from_acceleration[index],
+            np.concatenate([input_from_state[index], np.zeros(n)]), input_from_acceleration[index],
             low - input_constant[index], high - input_constant[index], None, 0.0,
         ))  # fmt: skip
         row_kinds.append(("input", index))
@@ -300,40 +299,38 @@ def build_problem(
     # Assemble C [a; s] with bounds affine in x_0.
     slack_columns = {name: steps * n + i for i, name in enumerate(SLACKS)}
     n_variables = steps * n + len(SLACKS)
-    blocks, lowers, uppers, from_state, groups = [], [], [], [], {}
+    blocks, lowers, uppers, from_state = [], [], [], []
 
-    def add(group, coefficients_on_a, coefficients_on_x0, low, high, slack=None, scale=0.0):
+    def add(coefficients_on_a, coefficients_on_x0, low, high, slack=None, scale=0.0):
         row = np.zeros(n_variables)
         row[: steps * n] = coefficients_on_a
         if slack is not None:
             row[slack_columns[slack]] = scale
-        start = len(blocks)
         blocks.append(row)
         lowers.append(low)
         uppers.append(high)
         from_state.append(coefficients_on_x0)
-        groups.setdefault(group, [start, start])[1] = start + 1
 
     for k in range(steps):
         select_a = np.zeros((n, steps * n))
         select_a[:, k * n : (k + 1) * n] = np.eye(n)
         x_from_a, x_from_x0 = psi0[2 * n * k : 2 * n * (k + 1)], phi0[2 * n * k : 2 * n * (k + 1)]
         node_rows.append([])
-        for (group, on_x, on_a, low, high, slack, scale), kind in zip(rows, row_kinds):
+        for (on_x, on_a, low, high, slack, scale), kind in zip(rows, row_kinds):
             node_rows[k].append((len(blocks), *kind))
             if k == 0:
                 # The interval that starts now is physical: beyond the support the foot tips now, so its CoP
                 # gives only as a last resort (and it is evaluated at the actual state, see current_corrections).
                 slack = "cop_now_m" if slack == "cop_m" else slack
-            add(group, on_x @ x_from_a + on_a @ select_a, on_x @ x_from_x0, low, high, slack, scale)
+            add(on_x @ x_from_a + on_a @ select_a, on_x @ x_from_x0, low, high, slack, scale)
     for k in range(steps):
         x_from_a, x_from_x0 = psi[2 * n * k : 2 * n * (k + 1)], phi[2 * n * k : 2 * n * (k + 1)]
         for on_x, low, high in state_rows:
-            add("reach", on_x @ x_from_a, on_x @ x_from_x0, -_INFINITY, high, "reach", -1.0)
-            add("reach", on_x @ x_from_a, on_x @ x_from_x0, low, _INFINITY, "reach", 1.0)
+            add(on_x @ x_from_a, on_x @ x_from_x0, -_INFINITY, high, "reach", -1.0)
+            add(on_x @ x_from_a, on_x @ x_from_x0, low, _INFINITY, "reach", 1.0)
     x_from_a, x_from_x0 = psi[-2 * n :], phi[-2 * n :]
-    add("capture", capture @ x_from_a, capture @ x_from_x0, -_INFINITY, cop_high - capture_standing, "capture_m", -1.0)
-    add("capture", capture @ x_from_a, capture @ x_from_x0, cop_low - capture_standing, _INFINITY, "capture_m", 1.0)
+    add(capture @ x_from_a, capture @ x_from_x0, -_INFINITY, cop_high - capture_standing, "capture_m", -1.0)
+    add(capture @ x_from_a, capture @ x_from_x0, cop_low - capture_standing, _INFINITY, "capture_m", 1.0)
 
     constraints = np.array(blocks)
     bounds_from_state = np.array(from_state)
@@ -369,7 +366,6 @@ def build_problem(
         variable_upper=variable_upper, slack_columns=slack_columns, input_constant=input_constant,
         input_from_state=input_from_state, input_from_acceleration=input_from_acceleration,
         cop_from_state=cop_from_state, cop_from_acceleration=cop_from_acceleration, cop_constant=cop_constant,
-        row_groups={name: slice(*span) for name, span in groups.items()},
         reaction_from_acceleration=reaction_from_acceleration,
         node_rows=node_rows,
     )  # fmt: skip
