@@ -12,10 +12,12 @@ printed. Without Chromium the tests are skipped (``apt-get install chromium``), 
 """
 
 import asyncio
+import contextlib
 import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -86,7 +88,7 @@ def record_shots(request, chromium: str, recorder: Recorder, frames: dict[str, F
     for name, frame in frames.items():
         time_s = frame.time_s - recorder.start_time_s
         path = folder / f"{recorder.robot.name}_{name}.png"
-        with tempfile.TemporaryDirectory() as profile:
+        with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:
             command = [chromium, *CHROMIUM_FLAGS, "--virtual-time-budget=10000", f"--user-data-dir={profile}",
                        f"--screenshot={path}", f"{html.as_uri()}#t={time_s:.6f}"]  # fmt: skip
             result = subprocess.run(command, capture_output=True, text=True, timeout=90)
@@ -294,6 +296,20 @@ async def _devtools(url: str, method: str, params: dict) -> dict:
         connection.close()
 
 
+def _end_process_group(process: subprocess.Popen) -> None:
+    """Terminate a process started with ``start_new_session=True`` and every child it spawned, and reap it."""
+    try:
+        os.killpg(process.pid, signal.SIGTERM)
+        process.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=30)
+    except ProcessLookupError:
+        process.wait(timeout=30)
+    with contextlib.suppress(ProcessLookupError):  # helpers that ignored SIGTERM
+        os.killpg(process.pid, signal.SIGKILL)
+
+
 def _wait_until(condition, timeout_s: float, what: str) -> None:
     deadline = time.monotonic() + timeout_s
     while not condition():
@@ -305,10 +321,12 @@ def test_live_viewer_updates_a_connected_browser(request, chromium, tmp_path):
     robot = cached_robot("talos")
     motion = ankle_sway(robot, lean_rad=math.radians(6.0))
     index = int(np.flatnonzero(np.any(motion.push_force_n != 0.0, axis=1)).mean())  # in the middle of the push
-    with Viewer(robot) as viewer, tempfile.TemporaryDirectory() as profile:
+    # Chromium's helper processes outlive its main one and keep writing to the profile for a moment: the browser gets
+    # its own process group, ended as a whole, and the profile's removal tolerates a straggler's last file.
+    with Viewer(robot) as viewer, tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:
         browser = subprocess.Popen(
             [chromium, *CHROMIUM_FLAGS, "--remote-debugging-port=0", f"--user-data-dir={profile}", viewer.url],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
         )  # fmt: skip
         try:
             port_file = Path(profile) / "DevToolsActivePort"
@@ -330,8 +348,7 @@ def test_live_viewer_updates_a_connected_browser(request, chromium, tmp_path):
             _wait_until(browser_shows_upper_mass_at_x, 30, "the pushed frame")
             png = asyncio.run(_devtools(page, "Page.captureScreenshot", {"format": "png"}))["data"]
         finally:
-            browser.terminate()
-            browser.wait(timeout=30)
+            _end_process_group(browser)
     path = tmp_path / "talos_live.png"
     path.write_bytes(b64decode(png))
     path = keep(request, path, "talos live, during the push")
