@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from .humanoid import Humanoid
 from .ik import WholeBodyIK
@@ -74,6 +75,27 @@ class Command:
     compute_time_s: float = 0.0
 
 
+# Damping (m², rad²) of the least-squares leg inversion of the foot hold.
+_FOOT_HOLD_DAMPING = 1e-8
+
+
+@dataclass(frozen=True)
+class _Leg:
+    """The joints between the base and a sole: their configuration and velocity indices in Pinocchio's vectors."""
+
+    sole_frame_id: int
+    q_indices: np.ndarray
+    v_indices: np.ndarray
+
+    @classmethod
+    def of(cls, robot: Humanoid, sole_frame_id: int) -> "_Leg":
+        model = robot.model
+        # model.supports: the joints from the root to a joint; 0 is the universe, 1 the floating base.
+        joints = [j for j in model.supports[model.frames[sole_frame_id].parentJoint] if j > 1]
+        return cls(sole_frame_id, np.array([model.joints[j].idx_q for j in joints]),
+                   np.array([model.joints[j].idx_v for j in joints]))  # fmt: skip
+
+
 @dataclass
 class _Hold:
     q_ref: np.ndarray
@@ -97,6 +119,9 @@ class BalanceController:
             applies them.
         mpc_options: Passed to :meth:`BalanceMPC.for_robot` (``horizon_s``, ``dt_s``, ``weights``, ...).
         ik_options: Passed to :class:`WholeBodyIK`.
+        foot_hold_share: A foot carrying less than this share of the weight (0 to 0.5) gives its leg over, in
+            proportion, from balancing the body to holding the foot in place (:meth:`_hold_unloaded_feet`); 0
+            turns that off.
     """
 
     def __init__(
@@ -110,11 +135,14 @@ class BalanceController:
         damping_nms_rad: np.ndarray | None = None,
         mpc_options: dict | None = None,
         ik_options: dict | None = None,
+        foot_hold_share: float = 0.5,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
         if not (math.isfinite(tick_s) and tick_s > 0):
             raise ValueError(f"tick_s must be a positive duration in seconds, got {tick_s!r}")
+        if not (math.isfinite(foot_hold_share) and 0.0 <= foot_hold_share <= 0.5):
+            raise ValueError(f"foot_hold_share must be a share of the weight in [0, 0.5], got {foot_hold_share!r}")
         if int(mpc_every) < 1:
             raise ValueError(f"mpc_every must be a positive number of ticks, got {mpc_every!r}")
         self.robot = robot
@@ -122,6 +150,7 @@ class BalanceController:
         self.arms_tied = bool(arms_tied)
         self.tick_s = float(tick_s)
         self.mpc_every = int(mpc_every)
+        self.foot_hold_share = float(foot_hold_share)
         model = robot.model
         effort = model.effortLimit[6:]
         self.stiffness_nm_rad = (
@@ -139,6 +168,8 @@ class BalanceController:
                        **(mpc_options or {})}  # fmt: skip
         self.mpc = None if strategy == "pd" else BalanceMPC.for_robot(robot, strategy, **mpc_options)
         self._standing_tau = self.ik.feedforward(robot.q_standing).tau_Nm.copy()
+        self._legs = [_Leg.of(robot, frame_id) for frame_id in robot.sole_frame_ids]
+        self._kinematics = model.createData()
         self.reset()
 
     def reset(self, q: np.ndarray | None = None) -> None:
@@ -147,6 +178,9 @@ class BalanceController:
         q = robot.q_standing.copy() if q is None else np.array(q, dtype=float)
         self.ik.reset(robot.q_standing)
         self._configuration_ref = q.copy()
+        # The IK keeps the feet where they are in the configuration it starts from: that is where they belong.
+        pin.framesForwardKinematics(robot.model, self._kinematics, robot.q_standing)
+        self._foot_anchors = [self._kinematics.oMf[leg.sole_frame_id].copy() for leg in self._legs]
         self._plan: Plan | None = None
         self._ticks_since_plan = 0
         self._tick = 0
@@ -207,10 +241,15 @@ class BalanceController:
             q, v, accelerations[0], accelerations[1],
             com_references=(planned[0][0], planned[0][1], rates[0], rates[1]), com_gains=self.com_servo_gains,
         )  # fmt: skip
-        tau = self.ik.feedforward(q, v, joint_accelerations).tau_Nm
+        feedforward = self.ik.feedforward(q, v, joint_accelerations)
+        tau = feedforward.tau_Nm
         if not np.all(np.isfinite(tau)):
             return self._holding("the feed-forward torques are not finite", start, state=state)
-        self._hold = _Hold(result.q_ref[7:].copy(), result.v_ref[6:].copy(), tau.copy(), result.q_ref.copy())
+        joint_q_ref, joint_v_ref = result.q_ref[7:].copy(), result.v_ref[6:].copy()
+        self._hold_unloaded_feet(q, v, joint_q_ref, joint_v_ref, feedforward.left_share)
+        if not (np.all(np.isfinite(joint_q_ref)) and np.all(np.isfinite(joint_v_ref))):
+            return self._holding("the foot-holding references are not finite", start, state=state)
+        self._hold = _Hold(joint_q_ref, joint_v_ref, tau.copy(), result.q_ref.copy())
         mode = ControllerMode.BALANCING
         message = "" if plan.status == PlanStatus.OPTIMAL else f"MPC: {plan.status}"
         return Command(
@@ -228,6 +267,41 @@ class BalanceController:
     # Gains (1/s², 1/s) of the acceleration-level pull of the measured sub-CoMs onto the plan: soft enough to
     # leave the ground contact's own vertical mode (about 20 Hz for TALOS) alone.
     com_servo_gains = (30.0, 10.0)
+
+    def _hold_unloaded_feet(self, q, v, joint_q_ref, joint_v_ref, left_share: float) -> None:
+        """Blend the references of a lightly loaded leg towards those that keep its foot at its anchor.
+
+        The joint impedance of a leg pulls the body back towards the IK's reference through the leg's foot. A foot
+        that carries little weight cannot pass that pull to the ground by friction and slides (a step, by DESIGN
+        §6): in a sideways push the trailing foot unloads while the pelvis runs away from the reference. So a leg
+        whose foot carries the share ``s < foot_hold_share`` of the weight (the feed-forward's split) takes the
+        weight ``1 - s / foot_hold_share`` of the references that hold its foot where the IK anchored it, given the
+        measured base and other joints: one Newton step of the foot's placement error, and the joint velocities
+        that keep the foot still. Its impedance then pins the foot, and the loaded leg balances the body.
+        Updates ``joint_q_ref``, ``joint_v_ref`` (nv - 6, Pinocchio's joint order) in place.
+        """
+        if self.foot_hold_share <= 0.0:
+            return
+        holds = [1.0 - min(share / self.foot_hold_share, 1.0) for share in (left_share, 1.0 - left_share)]
+        if max(holds) <= 0.0:
+            return
+        model, data = self.robot.model, self._kinematics
+        pin.computeJointJacobians(model, data, q)
+        for leg, anchor, hold in zip(self._legs, self._foot_anchors, holds):
+            if hold <= 0.0:
+                continue
+            placement = pin.updateFramePlacement(model, data, leg.sole_frame_id)
+            jacobian = pin.getFrameJacobian(model, data, leg.sole_frame_id, pin.LOCAL)
+            leg_jacobian = jacobian[:, leg.v_indices]
+            foot_error = pin.log6(placement.actInv(anchor)).vector  # in the foot's frame, as the Jacobian
+            others = v.copy()
+            others[leg.v_indices] = 0.0
+            # Damped least squares: exact for a six-joint leg away from singularity, bounded near a straight knee.
+            gram = leg_jacobian @ leg_jacobian.T + _FOOT_HOLD_DAMPING * np.eye(6)
+            steps = leg_jacobian.T @ np.linalg.solve(gram, np.column_stack([foot_error, -(jacobian @ others)]))
+            positions, velocities = leg.q_indices - 7, leg.v_indices - 6
+            joint_q_ref[positions] += hold * (q[leg.q_indices] + steps[:, 0] - joint_q_ref[positions])
+            joint_v_ref[velocities] += hold * (steps[:, 1] - joint_v_ref[velocities])
 
     def _planned_sub_coms(self, plan: Plan, state: PendulumState, after_s: float):
         """Lower and upper CoMs (m) the plan puts ``after_s`` after it was made."""

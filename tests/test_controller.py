@@ -1,6 +1,7 @@
 """The robot-loop controller in MuJoCo: it stands, never returns NaN, and holds safely on bad input."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from conftest import cached_robot
 
@@ -93,3 +94,39 @@ def test_tied_arms_keep_their_standing_angles():
     arm_q = [robot.model.idx_qs[j] - 7 for j in robot.arm_joint_ids if robot.model.nqs[j] == 1]
     for command in commands:
         assert np.allclose(command.q_ref[arm_q], robot.q_standing[7:][arm_q], atol=1e-9)
+
+
+def test_a_lightly_loaded_leg_holds_its_foot_where_the_ik_anchored_it():
+    robot = cached_robot("talos")
+    model, data = robot.model, robot.model.createData()
+    controller = BalanceController(robot, "full")
+    q = robot.q_standing.copy()
+    q[1] += 0.02  # the base has run 2 cm to the left of where the feet were planted ...
+    v = np.zeros(model.nv)
+    v[1] = 0.3  # ... and goes on at 0.3 m/s
+    standing_q_ref, standing_v_ref = robot.q_standing[7:].copy(), np.zeros(model.nv - 6)
+    left, right = robot.sole_frame_ids
+    pin.framesForwardKinematics(model, data, robot.q_standing)
+    right_anchor = data.oMf[right].copy()
+
+    q_ref, v_ref = standing_q_ref.copy(), standing_v_ref.copy()
+    controller._hold_unloaded_feet(q, v, q_ref, v_ref, left_share=1.0)  # the right foot carries nothing
+    held_q = np.concatenate([q[:7], q_ref])
+    held_v = np.concatenate([v[:6], v_ref])
+    pin.computeJointJacobians(model, data, held_q)
+    pin.updateFramePlacements(model, data)
+    # One Newton step: the 2 cm error shrinks to its square's order.
+    assert np.linalg.norm(pin.log6(data.oMf[right].actInv(right_anchor)).vector) < 0.02 * 0.02
+    # At the measured configuration, the leg's velocity references keep the foot still as the base moves.
+    pin.computeJointJacobians(model, data, q)
+    assert np.linalg.norm(pin.getFrameJacobian(model, data, right, pin.LOCAL) @ held_v) < 1e-6
+    right_leg = [model.joints[j].idx_v - 6 for j in model.supports[model.frames[right].parentJoint] if j > 1]
+    others = np.setdiff1d(np.arange(model.nv - 6), right_leg)
+    assert np.array_equal(q_ref[others], standing_q_ref[others]) and np.array_equal(v_ref[others], 0.0 * v_ref[others])
+    assert np.abs(q_ref[right_leg] - standing_q_ref[right_leg]).max() > 0.01  # it did move the leg
+
+    q_ref, v_ref = standing_q_ref.copy(), standing_v_ref.copy()
+    controller._hold_unloaded_feet(q, v, q_ref, v_ref, left_share=0.5)  # evenly loaded: the IK's references stand
+    assert np.array_equal(q_ref, standing_q_ref) and np.array_equal(v_ref, standing_v_ref)
+    with pytest.raises(ValueError, match="foot_hold_share"):
+        BalanceController(robot, "full", foot_hold_share=0.8)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import cached_robot
 
+from dipmpc.bounds import ankle_bound_ns, push_geometry
 from dipmpc.push import direction_degrees, run_push, support_margin_m
 from dipmpc.sim import Simulation
 
@@ -120,3 +121,16 @@ def test_push_command_json_has_every_field():
     for name in ("k1_range", "k2_range"):
         assert len(out[name]) == 2 and out[name][0] <= out[name][1]
     assert out["sim_time_s"] == pytest.approx(1.4)
+
+
+@pytest.mark.parametrize(("name", "direction"), [("talos", "left"), ("g1", "right")])
+def test_full_keeps_the_trailing_foot_planted_in_a_sideways_push(name, direction):
+    # 0.6 x the analytic ankle bound (issue 6): the CoP runs onto the leading foot and the trailing one unloads.
+    robot = cached_robot(name)
+    impulse_ns = 0.6 * ankle_bound_ns(push_geometry(robot, direction))
+    held = push(name, impulse_ns, direction, "full")
+    assert held.survived, held.failure
+    # Without the foot hold the trailing leg's impedance drags its unloaded foot along with the pelvis.
+    dragged = push(name, impulse_ns, direction, "full", controller_options={"foot_hold_share": 0.0})
+    assert dragged.stepped and "slid" in dragged.failure
+    assert held.max_foot_slide_m < 0.8 * dragged.max_foot_slide_m

@@ -24,8 +24,14 @@ names and order. The MuJoCo body of a joint is named after the URDF link the joi
   which MuJoCo needs; masses and CoMs stay Pinocchio's.
 
 Only robot–ground contacts exist (robot geoms have ``contype = 1, conaffinity = 0``, the ground the reverse), so
-no self-collision can lock the robot up and every contact in ``data.contact`` involves the ground. Contacts keep
-MuJoCo's default softness (``solref = 0.02 s``): a standing robot sinks about 0.6 mm into the ground.
+no self-collision can lock the robot up and every contact in ``data.contact`` involves the ground.
+
+Contacts are stiffer than MuJoCo's default (``solref`` time constant 4 ms instead of 20 ms). MuJoCo's friction
+is a soft constraint with no position term: it brakes a sliding contact like a damper whose rate is about
+2 / time constant. Under a 20 ms time constant, a foot rolling onto its toe edge in a push crept backwards at
+0.1 m/s while it used a tenth of its friction (|f_t| / f_n = 0.1 with mu = 1), 5 mm in 50 ms: a step by the
+benchmark's rule that no real sole on a floor would take. At 4 ms (four 1 ms steps; MuJoCo needs at least two)
+the same foot moves 0.45 mm. A standing robot then sinks about 0.03 mm into the ground instead of 0.6 mm.
 """
 
 from __future__ import annotations
@@ -65,12 +71,23 @@ class ModelOptions:
         ground_friction: Coulomb friction coefficient between the robot and the ground.
         sole_box_height_m: Thickness of the foot contact boxes (m), above the sole plane.
         limb_density_kg_m3: Density that sizes the capsules of bodies without readable collision geometry.
+        contact_time_constant_s: Time constant of the ground contacts (s, MuJoCo ``solref[0]``, damping ratio 1),
+            see the module docstring; MuJoCo raises it to two time steps if smaller.
     """
 
     joint_armature_kgm2: float = 0.01
     ground_friction: float = 1.0
     sole_box_height_m: float = 0.02
     limb_density_kg_m3: float = 1000.0
+    contact_time_constant_s: float = 0.004
+
+    def __post_init__(self) -> None:
+        for name in ("ground_friction", "sole_box_height_m", "limb_density_kg_m3", "contact_time_constant_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"ModelOptions.{name} must be a positive finite number, got {value!r}")
+        if not (math.isfinite(self.joint_armature_kgm2) and self.joint_armature_kgm2 >= 0.0):
+            raise ValueError(f"ModelOptions.joint_armature_kgm2 must be >= 0 (kg m^2), got {self.joint_armature_kgm2!r}")
 
 
 @dataclass(frozen=True)
@@ -295,10 +312,12 @@ class _Builder:
     # --- collision geometry ----------------------------------------------------------------------------------
 
     def _contact_attributes(self) -> dict:
-        """Robot geoms touch the ground only, with the ground's friction (MuJoCo's torsional and rolling)."""
+        """Robot geoms touch the ground only, with the ground's friction (MuJoCo's torsional and rolling) and
+        the contact stiffness of the options."""
         return {
             "contype": _ROBOT_CONTYPE, "conaffinity": _ROBOT_CONAFFINITY,
             "friction": [self.options.ground_friction, 0.005, 0.0001],
+            "solref": [self.options.contact_time_constant_s, 1.0],
         }  # fmt: skip
 
     def _collision_geom(self, body, placement: pin.SE3, **attributes) -> None:
