@@ -182,6 +182,8 @@ class BalanceController:
         pin.framesForwardKinematics(robot.model, self._kinematics, robot.q_standing)
         self._foot_anchors = [self._kinematics.oMf[leg.sole_frame_id].copy() for leg in self._legs]
         self._plan: Plan | None = None
+        self._plan_state: PendulumState | None = None
+        self._planned_by_tick: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._ticks_since_plan = 0
         self._tick = 0
         self._fallen = False
@@ -216,11 +218,13 @@ class BalanceController:
             return self._holding("the robot leans beyond recovery", start, ControllerMode.FALLEN, state)
         if self._plan is None or self._ticks_since_plan >= self.mpc_every:
             self._plan = self.mpc.solve(state)
+            self._plan_state = state
+            self._planned_by_tick.clear()
             self._ticks_since_plan = 0
         self._ticks_since_plan += 1
         plan = self._plan
-        now_s = (self._ticks_since_plan - 1) * self.tick_s
-        planned = [self._planned_sub_coms(plan, state, now_s + dt) for dt in (0.0, self.tick_s, 2 * self.tick_s)]
+        now = self._ticks_since_plan - 1
+        planned = [self._planned_sub_coms(now + ticks) for ticks in (0, 1, 2)]
         # The IK integrates the reference configuration, which the joint impedance holds the robot to. Its
         # sub-CoM targets move with the plan over the tick, plus a slow servo of the measured sub-CoMs onto the
         # plan (it also takes up the impedance's steady sag).
@@ -303,14 +307,26 @@ class BalanceController:
             joint_q_ref[positions] += hold * (q[leg.q_indices] + steps[:, 0] - joint_q_ref[positions])
             joint_v_ref[velocities] += hold * (steps[:, 1] - joint_v_ref[velocities])
 
-    def _planned_sub_coms(self, plan: Plan, state: PendulumState, after_s: float):
-        """Lower and upper CoMs (m) the plan puts ``after_s`` after it was made."""
-        references = {}
-        for plane in PLANES:
-            q_ref, dq_ref = plan.planes[plane].reference(after_s)
-            references[plane] = state.plane(plane).with_coordinates(q_ref, dq_ref)
-        # The masses' positions are planned in the sagittal plane (see plane_strategies): take its heights.
-        return self.robot.sub_coms_from_pendulum(references["sagittal"], references["frontal"], height_from="sagittal")
+    def _planned_sub_coms(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper CoMs (m) the current plan puts ``ticks`` ticks after it was made.
+
+        Each tick needs them at itself and at the next two ticks: the two it shares with the previous one are
+        kept until the next plan. They are placed from the rod lengths and ankle points of the state the plan
+        started from, which hardly change over a re-planning period.
+        """
+        planned = self._planned_by_tick.get(ticks)
+        if planned is None:
+            after_s = ticks * self.tick_s
+            references = {}
+            for plane in PLANES:
+                q_ref, dq_ref = self._plan.planes[plane].reference(after_s)
+                references[plane] = self._plan_state.plane(plane).with_coordinates(q_ref, dq_ref)
+            # The masses' positions are planned in the sagittal plane (see plane_strategies): take its heights.
+            planned = self.robot.sub_coms_from_pendulum(
+                references["sagittal"], references["frontal"], height_from="sagittal"
+            )
+            self._planned_by_tick[ticks] = planned
+        return planned
 
     def _holding(self, message, start, mode=ControllerMode.HOLDING, state=None) -> Command:
         """The last safe command, with zero velocity references."""
