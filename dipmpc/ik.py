@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import proxsuite
+from scipy.linalg.lapack import dgesv as _lu_solve
 
 from .errors import ConfigurationError
 from .humanoid import Humanoid
@@ -251,9 +252,23 @@ class WholeBodyIK:
         self._step = np.zeros(model.nv)
         half_length_m = 0.5 * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])
         self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
-        self._contact_base = np.empty((6, 12))  # [J_L,base^T  J_R,base^T]
         self._contact_weighting = np.empty(12)
         self._zero_acceleration = np.zeros(model.nv)
+        # accelerations(): task weights per row, the regularisation of the base (a tiny one) and of the joints
+        # (the posture weight), and the KKT system's buffers; with the arms tied, one constant row per arm joint
+        # holds its acceleration at zero.
+        self._acceleration_task_weights = np.repeat(
+            [weights.lower_com_per_m2, weights.upper_com_per_m2, weights.trunk_per_rad2], 3
+        )
+        self._acceleration_regularisation = np.full(model.nv, self._posture_weight)
+        self._acceleration_regularisation[:6] = 1e-6
+        self._acceleration_targets = np.zeros(9)
+        tied = robot.arm_v_indices if self.arms_tied else np.zeros(0, dtype=int)
+        size = model.nv + 12 + tied.size
+        self._kkt, self._kkt_right = np.zeros((size, size)), np.zeros(size)
+        for row, index in enumerate(tied, start=model.nv + 12):
+            self._kkt[row, index] = self._kkt[index, row] = 1.0
+        self._kinematics = _Kinematics(self)
 
         self._eps_abs, self._max_iterations = eps_abs, max_iterations
         self.reset()
@@ -459,35 +474,33 @@ class WholeBodyIK:
             v: Velocity (nv); zero when omitted (pure gravity compensation).
             a: Acceleration (nv), e.g. that of the IK's references; zero when omitted.
 
-        Numbers in, numbers out: a non-finite ``q`` or ``v`` gives non-finite torques, so check them first.
+        The kinematics at ``q`` are shared with :meth:`accelerations` called at the same ``q`` (see
+        :class:`_Kinematics`). Numbers in, numbers out: a non-finite ``q`` or ``v`` gives non-finite torques, so
+        check them first.
         """
         q = self._check_configuration(q)
         model, data = self._model, self._feedforward_data
         if v is None and a is None:
             dynamics = pin.computeGeneralizedGravity(model, data, q).copy()
         else:
-            velocity = self._zero_acceleration if v is None else np.asarray(v, dtype=float)
-            acceleration = self._zero_acceleration if a is None else np.asarray(a, dtype=float)
-            for name, vector in (("v", velocity), ("a", acceleration)):
-                if vector.shape != (self._nv,):
-                    raise ValueError(f"{name} must have shape ({self._nv},) for {self.robot.name}, got {vector.shape}")
+            velocity = self._zero_acceleration if v is None else self._check_tangent(v, "v")
+            acceleration = self._zero_acceleration if a is None else self._check_tangent(a, "a")
             dynamics = pin.rnea(model, data, q, velocity, acceleration).copy()
-        pin.jacobianCenterOfMass(model, data, q, False)
-        left_frame, right_frame = self.robot.sole_frame_ids
-        left_x, left_y, _ = pin.updateFramePlacement(model, data, left_frame).translation
-        right_x, right_y, _ = pin.updateFramePlacement(model, data, right_frame).translation
-        com_x, com_y, _ = data.com[0]
+        kinematics = self._kinematics.at(q)
+        left_x, left_y, right_x, right_y = kinematics.sole_xy
+        com_x, com_y = kinematics.com_xy
         across_x, across_y = left_x - right_x, left_y - right_y
         along = ((com_x - right_x) * across_x + (com_y - right_y) * across_y) / (across_x**2 + across_y**2)
         share = min(max(along, 0.0), 1.0)
-        left_jacobian = pin.getFrameJacobian(model, data, left_frame, pin.LOCAL_WORLD_ALIGNED)
-        right_jacobian = pin.getFrameJacobian(model, data, right_frame, pin.LOCAL_WORLD_ALIGNED)
-        base, weighting = self._contact_base, self._contact_weighting
-        base[:, :6], base[:, 6:] = left_jacobian[:, :6].T, right_jacobian[:, :6].T
+        base, weighting = kinematics.contact_base, self._contact_weighting
         np.multiply(self._wrench_scale, share, out=weighting[:6])
         np.multiply(self._wrench_scale, 1.0 - share, out=weighting[6:])
-        wrenches = weighting * (base.T @ np.linalg.solve((base * weighting) @ base.T, dynamics[:6]))
-        tau = dynamics[6:] - left_jacobian[:, 6:].T @ wrenches[:6] - right_jacobian[:, 6:].T @ wrenches[6:]
+        # A 6 x 6 system: LAPACK's LU directly (what np.linalg.solve calls, without its few µs of wrapping).
+        _, _, total, info = _lu_solve((base * weighting) @ base.T, dynamics[:6])
+        if info > 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        wrenches = weighting * (base.T @ total)
+        tau = dynamics[6:] - kinematics.sole_joint_columns_t @ wrenches
         return FeedForward(tau_Nm=tau, left_wrench=wrenches[:6], right_wrench=wrenches[6:], left_share=share)
 
     # --- accelerations --------------------------------------------------------------------------------------------
@@ -517,77 +530,67 @@ class WholeBodyIK:
         with the trunk's angular acceleration ``ω̇_t`` and the joints' ``a_p`` from PD laws (``(stiffness 1/s²,
         damping 1/s)`` gains) towards the trunk's reference orientation and the standing posture. Same weights
         as :meth:`solve`; arms tied stay still. Returns accelerations in Pinocchio's tangent space (m/s², rad/s²).
+
+        The position-level kinematics at ``q`` are computed once and shared with :meth:`feedforward` at the same
+        ``q``; only the velocity-dependent drifts are computed here.
         """
-        model, data = self._model, self._feedforward_data
-        weights = self.weights
-        zero = self._zero_acceleration
+        q = self._check_configuration(q)
+        v = self._check_tangent(v, "v")
+        model, data, nv = self._model, self._feedforward_data, self._nv
         waist = self.robot.waist_joint_id
-        # One pass gives the joint Jacobians (for the frames below) and the sub-CoM Jacobians; it is done first
-        # because it recomputes the kinematics without velocity, which the drifts below need.
-        com_jacobian = pin.jacobianCenterOfMass(model, data, q, True).copy()
-        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
-        lower_jacobian = self._lower_from_com * com_jacobian - self._lower_from_upper * upper_jacobian
-        pin.forwardKinematics(model, data, q, v, zero)
-        pin.centerOfMass(model, data, q, v, zero, True)
+        kinematics = self._kinematics.at(q)
+        tasks = kinematics.tasks
+        # The drifts J̇v: one second-order pass (it runs the forward kinematics with v and a = 0 itself).
+        pin.centerOfMass(model, data, q, v, self._zero_acceleration, True)
         # centerOfMass leaves subtree accelerations in their joint's frame.
         upper_drift = data.oMi[waist].rotation @ data.acom[waist]
-        total_drift = data.acom[0].copy()
-        lower_drift = self._lower_from_com * total_drift - self._lower_from_upper * upper_drift
+        lower_drift = self._lower_from_com * data.acom[0] - self._lower_from_upper * upper_drift
         lower_acceleration = np.array(lower_com_acceleration, dtype=float)
         upper_acceleration = np.array(upper_com_acceleration, dtype=float)
         if com_references is not None:
             lower_ref, upper_ref, lower_rate, upper_rate = com_references
             stiffness, damping = com_gains
-            upper_now = data.oMi[waist].act(data.com[waist])
-            lower_now = self._lower_from_com * data.com[0] - self._lower_from_upper * upper_now
-            lower_acceleration += stiffness * (lower_ref - lower_now) + damping * (lower_rate - lower_jacobian @ v)
-            upper_acceleration += stiffness * (upper_ref - upper_now) + damping * (upper_rate - upper_jacobian @ v)
-        rows, targets, row_weights = [], [], []
-        rows += [lower_jacobian, upper_jacobian]
-        targets += [lower_acceleration - lower_drift, upper_acceleration - upper_drift]
-        row_weights += [weights.lower_com_per_m2] * 3 + [weights.upper_com_per_m2] * 3
-        trunk = pin.updateFramePlacement(model, data, self.trunk_frame_id)
-        trunk_jacobian = pin.getFrameJacobian(model, data, self.trunk_frame_id, pin.LOCAL)[3:]
+            lower_now, upper_now = kinematics.lower_com, kinematics.upper_com
+            lower_acceleration += stiffness * (lower_ref - lower_now) + damping * (lower_rate - tasks[0:3] @ v)
+            upper_acceleration += stiffness * (upper_ref - upper_now) + damping * (upper_rate - tasks[3:6] @ v)
+        targets = self._acceleration_targets
+        targets[0:3] = lower_acceleration - lower_drift
+        targets[3:6] = upper_acceleration - upper_drift
         trunk_drift = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, pin.LOCAL).angular
         trunk_velocity = pin.getFrameVelocity(model, data, self.trunk_frame_id, pin.LOCAL).angular
-        trunk_error = pin.log3(trunk.rotation.T @ self.trunk_rotation_reference)
+        trunk_error = pin.log3(kinematics.trunk_rotation.T @ self.trunk_rotation_reference)
         stiffness, damping = trunk_gains
-        rows.append(trunk_jacobian)
-        targets.append(stiffness * trunk_error - damping * trunk_velocity - trunk_drift)
-        row_weights += [weights.trunk_per_rad2] * 3
-        tasks = np.vstack(rows)
-        task_weights = np.array(row_weights)
-        hessian = tasks.T @ (task_weights[:, None] * tasks)
-        gradient = tasks.T @ (task_weights * np.concatenate(targets))
+        targets[6:9] = stiffness * trunk_error - damping * trunk_velocity - trunk_drift
+
+        # The KKT system [[H, Cᵀ], [C, 0]] [a; λ] = [g; -J̇_f v], written into a buffer whose constant blocks (the
+        # arms' locking rows) are set once in __init__.
+        kkt, right = self._kkt, self._kkt_right
+        task_weights = self._acceleration_task_weights
+        np.matmul(tasks.T, task_weights[:, None] * tasks, out=kkt[:nv, :nv])
+        kkt.ravel()[: nv * (kkt.shape[0] + 1) : kkt.shape[0] + 1] += self._acceleration_regularisation
+        np.matmul(tasks.T, task_weights * targets, out=right[:nv])
         stiffness, damping = posture_gains
-        posture = np.zeros(model.nv)
-        posture[6:] = stiffness * pin.difference(model, q, self.robot.q_standing)[6:] - damping * v[6:]
-        regularisation = np.full(model.nv, self._posture_weight)
-        regularisation[:6] = 1e-6
-        hessian[np.diag_indices(model.nv)] += regularisation
-        gradient += regularisation * posture
-        feet = []
-        feet_drift = []
-        for frame in self.robot.sole_frame_ids:
-            feet.append(pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED))
-            drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-            feet_drift.append(np.concatenate([drift.linear, drift.angular]))
-        if self.arms_tied:
-            for index in self.robot.arm_v_indices:
-                row = np.zeros(model.nv)
-                row[index] = 1.0
-                feet.append(row[None, :])
-                feet_drift.append(np.zeros(1))
-        constraints = np.vstack(feet)
-        n_constraints = constraints.shape[0]
-        kkt = np.zeros((model.nv + n_constraints, model.nv + n_constraints))
-        kkt[: model.nv, : model.nv] = hessian
-        kkt[: model.nv, model.nv :] = constraints.T
-        kkt[model.nv :, : model.nv] = constraints
-        right = np.concatenate([gradient, -np.concatenate(feet_drift)])
-        return np.linalg.solve(kkt, right)[: model.nv]
+        # The posture pulls the joints only (the base's regularisation targets zero).
+        right[6:nv] += self._posture_weight * (stiffness * kinematics.posture_difference - damping * v[6:])
+        kkt[nv : nv + 12, :nv] = kinematics.soles
+        kkt[:nv, nv : nv + 12] = kinematics.soles.T
+        for row, frame in zip((nv, nv + 6), self.robot.sole_frame_ids):
+            right[row : row + 6] = -pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+        # LAPACK's LU directly: what np.linalg.solve calls, without its wrapping.
+        _, _, solution, info = _lu_solve(kkt, right)
+        if info > 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        return solution[:nv]
 
     # --- input checks --------------------------------------------------------------------------------------------
+
+    def _check_tangent(self, x, name: str) -> np.ndarray:
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self._nv,):
+            return x
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self._nv,):
+            raise ValueError(f"{name} must have shape ({self._nv},) for {self.robot.name}, got {x.shape}")
+        return x
 
     def _check_configuration(self, q) -> np.ndarray:
         if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self._nq,):
@@ -606,6 +609,72 @@ class WholeBodyIK:
             raise ValueError(f"{name} must be a 3-vector (m or m/s, world frame), got shape {x.shape}")
         return x
 
+
+class _Kinematics:
+    """The position-level kinematics at one configuration that :meth:`WholeBodyIK.accelerations` and
+    :meth:`WholeBodyIK.feedforward` need, computed once per configuration.
+
+    A robot loop calls both with the same measured ``q`` every tick; :meth:`at` recomputes only when ``q``'s
+    value changed since the last call (compared byte for byte, so an array modified in place is seen), and
+    keeps copies, not views into a Pinocchio data that other computations overwrite.
+
+    Attributes, world frame unless said otherwise:
+        tasks: Rows of the acceleration tasks (9 x nv): lower-CoM and upper-CoM Jacobians (m per unit of v), then
+            the trunk's angular Jacobian (rad, trunk frame).
+        soles: Left then right sole Jacobians, world-aligned axes at the sole (12 x nv).
+        contact_base: Their base columns transposed, ``[J_L,base^T  J_R,base^T]`` (6 x 12).
+        sole_joint_columns_t: Their joint columns transposed (nv - 6 x 12).
+        lower_com, upper_com: Sub-CoMs (3, m).
+        com_xy, sole_xy: Ground projections of the whole CoM and of the two soles' origins (floats, m).
+        trunk_rotation: Orientation of the trunk link (3 x 3).
+        posture_difference: ``(q_standing ⊖ q)`` of the joints (nv - 6, rad).
+    """
+
+    def __init__(self, ik: "WholeBodyIK"):
+        model, robot = ik._model, ik.robot
+        self._model, self._data, self._robot = model, model.createData(), robot
+        self._lower_from_com, self._lower_from_upper = ik._lower_from_com, ik._lower_from_upper
+        self._trunk_frame_id = ik.trunk_frame_id
+        self._key: bytes | None = None
+        self.tasks = np.zeros((9, model.nv))
+        self.soles = np.zeros((12, model.nv))
+        self.contact_base = self.soles[:, :6].T
+        self.sole_joint_columns_t = self.soles[:, 6:].T
+        self.lower_com = np.zeros(3)
+        self.upper_com = np.zeros(3)
+        self.com_xy = (0.0, 0.0)
+        self.sole_xy = (0.0, 0.0, 0.0, 0.0)
+        self.trunk_rotation = np.eye(3)
+        self.posture_difference = np.zeros(model.nv - 6)
+
+    def at(self, q: np.ndarray) -> "_Kinematics":
+        """These kinematics at ``q`` (nq, a float64 array), computed if ``q`` differs from the last call's."""
+        key = q.tobytes()
+        if key == self._key:
+            return self
+        model, data, robot = self._model, self._data, self._robot
+        waist = robot.waist_joint_id
+        # One pass: joint placements and Jacobians, and the subtree CoMs (world frame) with their Jacobians.
+        com_jacobian = pin.jacobianCenterOfMass(model, data, q, True)
+        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
+        tasks = self.tasks
+        tasks[0:3] = self._lower_from_com * com_jacobian - self._lower_from_upper * upper_jacobian
+        tasks[3:6] = upper_jacobian
+        tasks[6:9] = pin.getFrameJacobian(model, data, self._trunk_frame_id, pin.LOCAL)[3:]
+        com, upper = data.com[0], data.com[waist]
+        self.com_xy = (float(com[0]), float(com[1]))
+        self.upper_com[:] = upper
+        self.lower_com[:] = self._lower_from_com * com - self._lower_from_upper * upper
+        self.trunk_rotation[:] = pin.updateFramePlacement(model, data, self._trunk_frame_id).rotation
+        left, right = robot.sole_frame_ids
+        left_x, left_y, _ = pin.updateFramePlacement(model, data, left).translation.tolist()
+        right_x, right_y, _ = pin.updateFramePlacement(model, data, right).translation.tolist()
+        self.sole_xy = (left_x, left_y, right_x, right_y)
+        self.soles[0:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)
+        self.soles[6:12] = pin.getFrameJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)
+        self.posture_difference[:] = pin.difference(model, q, robot.q_standing)[6:]
+        self._key = key
+        return self
 
 def _trunk_frame_id(robot: Humanoid, trunk_link: str | None) -> int:
     """The frame of ``trunk_link``, or of the link where the arms and the head branch off the upper body."""
