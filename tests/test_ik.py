@@ -225,3 +225,22 @@ def test_feed_forward_shares_the_weight_by_where_the_com_is():
     assert leaning.left_wrench[2] > 2.0 * leaning.right_wrench[2] > 0.0
     # The ankles hold the sagittal moment of the standing posture's CoM offset, i.e. the torques are not zero.
     assert np.abs(standing.tau_Nm).max() > 1.0
+
+
+def test_accelerations_and_feedforward_share_kinematics_only_at_the_same_configuration():
+    robot = cached_robot("talos")
+    model = robot.model
+    ik = WholeBodyIK(robot)
+    rng = np.random.default_rng(7)
+    q = random_configuration(robot, rng, spread=0.2)
+    v = rng.normal(0.0, 0.5, model.nv)
+    lower, upper = rng.normal(0.0, 0.5, 3), rng.normal(0.0, 0.5, 3)
+    accelerations = ik.accelerations(q, v, lower, upper)
+    shared = ik.feedforward(q, v, accelerations)
+    fresh = WholeBodyIK(robot).feedforward(q.copy(), v, accelerations)
+    assert np.array_equal(shared.tau_Nm, fresh.tau_Nm) and shared.left_share == fresh.left_share
+    # The same array changed in place is a new configuration.
+    q[7:] += 0.05
+    moved, fresh = ik.feedforward(q, v, accelerations), WholeBodyIK(robot).feedforward(q.copy(), v, accelerations)
+    assert np.array_equal(moved.tau_Nm, fresh.tau_Nm)
+    assert np.array_equal(ik.accelerations(q, v, lower, upper), WholeBodyIK(robot).accelerations(q, v, lower, upper))
