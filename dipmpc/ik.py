@@ -29,9 +29,10 @@ then
 - the box merges the joint position limits (``q + Δq`` stays inside) and the URDF velocity limits
   (``|Δq| <= v_max Δt``).
 
-ProxQP's dense backend solves it; its workspace is built once, then updated and warm-started from the previous
-tick's solution every tick. With the arms tied the arm joints are not variables at all, so they keep their angles
-exactly. In a robot loop::
+Most ticks leave every bound of the box inactive; their QP is then solved exactly by the equality-constrained KKT
+system, one LU (see ``WholeBodyIK._interior_step``). When a bound is active ProxQP's dense backend solves it; its
+workspace is built once, then updated and warm-started from its previous solution. With the arms tied the arm
+joints are not variables at all, so they keep their angles exactly. In a robot loop::
 
     ik = WholeBodyIK(robot)                                   # soles held where they are at the standing posture
     lower, upper = robot.sub_coms_from_pendulum(sagittal_ref, frontal_ref)
@@ -120,7 +121,7 @@ class IKResult:
         foot_error_m: Larger translation error of the two soles from their reference placements at the input ``q``
             (m, the translation of ``log6``: the distance, to first order).
         status: See :class:`IKStatus`.
-        iterations: ProxQP iterations.
+        iterations: ProxQP iterations; 0 when no bound was active and the QP was solved in closed form.
         solve_time_us: Wall time of the whole tick (kinematics, QP, integration), µs.
     """
 
@@ -252,6 +253,8 @@ class WholeBodyIK:
         self._step = np.zeros(model.nv)
         half_length_m = 0.5 * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])
         self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
+        # The interior step's KKT system (see _interior_step): n free joints, six equality rows.
+        self._step_kkt, self._step_kkt_right = np.zeros((n + 6, n + 6)), np.zeros(n + 6)
         self._contact_weighting = np.empty(12)
         self._zero_acceleration = np.zeros(model.nv)
         # accelerations(): task weights per row, the regularisation of the base (a tiny one) and of the joints
@@ -386,23 +389,29 @@ class WholeBodyIK:
         gradient = -(tasks.T @ task_targets) - self._posture_weight * posture_step
         low, high = self._step_box(q)
 
-        qp = self._qp
-        if self._initialised:
-            qp.update(hessian, gradient, reduced[15:21, :-1], reduced[15:21, -1].copy(), None, None, None, low, high)
+        equality, equality_target = reduced[15:21, :-1], reduced[15:21, -1]
+        # Most ticks leave every bound inactive: their QP is solved exactly by one linear system. The first tick
+        # after a reset (or a failure) goes to ProxQP regardless, to build its workspace from a real problem.
+        joint_step = self._interior_step(hessian, gradient, equality, equality_target, low, high)
+        if joint_step is not None and self._initialised:
+            status, iterations = IKStatus.SOLVED, 0
         else:
-            # The first tick after a reset builds the workspace, and its preconditioner, from a real problem.
-            qp.init(hessian, gradient, reduced[15:21, :-1], reduced[15:21, -1].copy(), None, None, None, low, high)
-            self._initialised = True
-        qp.solve()
-        results = qp.results
-        joint_step = results.x
-        status = _SOLVER_STATUS.get(results.info.status, IKStatus.FAILED)
-        # A solved problem has a finite solution; an interrupted one may not.
-        interrupted = status is IKStatus.MAX_ITERATIONS
-        if status is IKStatus.FAILED or (interrupted and not math.isfinite(joint_step @ joint_step)):
-            return self._fail(q, lower_target, upper_target, start)
-        # The solver meets the box to its tolerance only; clipping makes the limits exact.
-        joint_step = np.minimum(np.maximum(joint_step, low), high)
+            qp = self._qp
+            if self._initialised:
+                qp.update(hessian, gradient, equality, equality_target.copy(), None, None, None, low, high)
+            else:
+                qp.init(hessian, gradient, equality, equality_target.copy(), None, None, None, low, high)
+                self._initialised = True
+            qp.solve()
+            results = qp.results
+            joint_step = results.x
+            status, iterations = _SOLVER_STATUS.get(results.info.status, IKStatus.FAILED), results.info.iter
+            # A solved problem has a finite solution; an interrupted one may not.
+            interrupted = status is IKStatus.MAX_ITERATIONS
+            if status is IKStatus.FAILED or (interrupted and not math.isfinite(joint_step @ joint_step)):
+                return self._fail(q, lower_target, upper_target, start)
+            # The solver meets the box to its tolerance only; clipping makes the limits exact.
+            joint_step = np.minimum(np.maximum(joint_step, low), high)
         step = self._step
         step[:6] = base[:, -1] - base[:, :-1] @ joint_step
         step[self._joint_step_slice] = joint_step
@@ -418,9 +427,40 @@ class WholeBodyIK:
             trunk_residual_rad=residuals[6:9],
             foot_error_m=math.sqrt(max(left_sole @ left_sole, right_sole @ right_sole)),
             status=status,
-            iterations=results.info.iter,
+            iterations=iterations,
             solve_time_us=(time.perf_counter() - start) * 1e6,
         )
+
+    def _interior_step(
+        self,
+        hessian: np.ndarray,
+        gradient: np.ndarray,
+        equality: np.ndarray,
+        equality_target: np.ndarray,
+        low: np.ndarray,
+        high: np.ndarray,
+    ) -> np.ndarray | None:
+        r"""The tick's QP solution if no bound of the box is active, else ``None``.
+
+        Without the box the QP is :math:`\min \tfrac12 x^T H x + g^T x` s.t. :math:`A x = b`, solved by its KKT system
+        :math:`[[H, A^T], [A, 0]] [x; y] = [-g; b]` (``H`` is positive definite; ``A``, the right sole's reduced
+        rows, has full rank unless the right leg is singular, which the LU reports). An ``x`` strictly inside the box
+        is then the optimum of the whole convex QP, exact rather than to ProxQP's tolerance, and it needs no
+        iteration; otherwise ProxQP deals with the active bounds. Step units: rad (m for prismatic joints).
+        """
+        kkt, right, n = self._step_kkt, self._step_kkt_right, hessian.shape[0]
+        kkt[:n, :n] = hessian
+        kkt[:n, n:] = equality.T
+        kkt[n:, :n] = equality
+        np.negative(gradient, out=right[:n])
+        right[n:] = equality_target
+        _, _, solution, info = _lu_solve(kkt, right)
+        step = solution[:n]
+        # NaNs compare false, so a singular or non-finite system falls through to ProxQP too. (count_nonzero is the
+        # cheapest reduction of a boolean array.)
+        if info == 0 and np.count_nonzero((step > low) & (step < high)) == n:
+            return step
+        return None
 
     def _step_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the free joints' ``Δq``: velocity limits times ``dt``, intersected with what keeps the joints
@@ -575,7 +615,8 @@ class WholeBodyIK:
         kkt[nv : nv + 12, :nv] = kinematics.soles
         kkt[:nv, nv : nv + 12] = kinematics.soles.T
         for row, frame in zip((nv, nv + 6), self.robot.sole_frame_ids):
-            right[row : row + 6] = -pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+            drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+            right[row : row + 6] = -drift.vector
         # LAPACK's LU directly: what np.linalg.solve calls, without its wrapping.
         _, _, solution, info = _lu_solve(kkt, right)
         if info > 0:

@@ -227,6 +227,30 @@ def test_feed_forward_shares_the_weight_by_where_the_com_is():
     assert np.abs(standing.tau_Nm).max() > 1.0
 
 
+def test_a_tick_with_no_active_bound_is_the_qp_optimum_without_iterations():
+    """Ticks whose box is inactive take the equality-constrained optimum in closed form: the same step as ProxQP
+    solving the same QP tightly; a tick with an active bound still goes to ProxQP and keeps the limits."""
+    robot = cached_robot("talos")
+    fast = WholeBodyIK(robot, dt_s=1e-3)
+    tight = WholeBodyIK(robot, dt_s=1e-3, eps_abs=1e-11, max_iterations=1000)
+    tight._interior_step = lambda *problem: None  # always ProxQP
+    lower0, upper0 = robot.sub_coms(robot.q_standing)
+    q, closed_form = robot.q_standing, 0
+    for tick in range(100):
+        sway = 0.02 * math.sin(2 * math.pi * tick * 1e-3) * np.array([1.0, 0.5, 0.0])
+        targets = (lower0 + 0.5 * sway, upper0 + sway)
+        result, reference = fast.solve(q, *targets), tight.solve(q, *targets)
+        assert result.status is reference.status is IKStatus.SOLVED
+        closed_form += result.iterations == 0
+        assert np.abs(result.q_ref - reference.q_ref).max() <= 1e-9
+        q = result.q_ref
+    assert closed_form >= 90
+    # Far targets: the velocity limits bind, ProxQP iterates, and the step stays inside them.
+    result = fast.solve(q, lower0 + [0.05, 0, 0], upper0 + [0.1, 0, 0])
+    assert result.status is IKStatus.SOLVED and result.iterations > 0
+    assert np.all(np.abs(result.v_ref[6:]) <= robot.model.velocityLimit[6:] + 1e-12)
+
+
 def test_accelerations_and_feedforward_share_kinematics_only_at_the_same_configuration():
     robot = cached_robot("talos")
     model = robot.model
