@@ -392,8 +392,10 @@ class WholeBodyIK:
         equality, equality_target = reduced[15:21, :-1], reduced[15:21, -1]
         # Most ticks leave every bound inactive: their QP is solved exactly by one linear system. The first tick
         # after a reset (or a failure) goes to ProxQP regardless, to build its workspace from a real problem.
-        joint_step = self._interior_step(hessian, gradient, equality, equality_target, low, high)
-        if joint_step is not None and self._initialised:
+        joint_step = (
+            self._interior_step(hessian, gradient, equality, equality_target, low, high) if self._initialised else None
+        )
+        if joint_step is not None:
             status, iterations = IKStatus.SOLVED, 0
         else:
             qp = self._qp
