@@ -29,10 +29,11 @@ then
 - the box merges the joint position limits (``q + Δq`` stays inside) and the URDF velocity limits
   (``|Δq| <= v_max Δt``).
 
-Most ticks leave every bound of the box inactive; their QP is then solved exactly by the equality-constrained KKT
-system, one LU (see ``WholeBodyIK._interior_step``). When a bound is active ProxQP's dense backend solves it; its
-workspace is built once, then updated and warm-started from its previous solution. With the arms tied the arm
-joints are not variables at all, so they keep their angles exactly. In a robot loop::
+Most ticks' QPs are solved exactly by one or two KKT systems, one LU each: the equality-constrained optimum, and if
+that leaves the box, the same with the joints that left it held at their bounds (``WholeBodyIK._closed_form_step``).
+When that is not the optimum, ProxQP's dense backend solves the QP; its workspace is built once, then updated and
+warm-started from its previous solution. With the arms tied the arm joints are not variables at all, so they keep
+their angles exactly. In a robot loop::
 
     ik = WholeBodyIK(robot)                                   # soles held where they are at the standing posture
     lower, upper = robot.sub_coms_from_pendulum(sagittal_ref, frontal_ref)
@@ -121,7 +122,7 @@ class IKResult:
         foot_error_m: Larger translation error of the two soles from their reference placements at the input ``q``
             (m, the translation of ``log6``: the distance, to first order).
         status: See :class:`IKStatus`.
-        iterations: ProxQP iterations; 0 when no bound was active and the QP was solved in closed form.
+        iterations: ProxQP iterations; 0 when the QP was solved in closed form (most ticks).
         solve_time_us: Wall time of the whole tick (kinematics, QP, integration), µs.
     """
 
@@ -253,7 +254,7 @@ class WholeBodyIK:
         self._step = np.zeros(model.nv)
         half_length_m = 0.5 * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])
         self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
-        # The interior step's KKT system (see _interior_step): n free joints, six equality rows.
+        # The closed-form step's KKT system (see _closed_form_step): n free joints, six equality rows.
         self._step_kkt, self._step_kkt_right = np.zeros((n + 6, n + 6)), np.zeros(n + 6)
         self._contact_weighting = np.empty(12)
         self._zero_acceleration = np.zeros(model.nv)
@@ -390,11 +391,11 @@ class WholeBodyIK:
         low, high = self._step_box(q)
 
         equality, equality_target = reduced[15:21, :-1], reduced[15:21, -1]
-        # Most ticks leave every bound inactive: their QP is solved exactly by one linear system. The first tick
-        # after a reset (or a failure) goes to ProxQP regardless, to build its workspace from a real problem.
-        joint_step = (
-            self._interior_step(hessian, gradient, equality, equality_target, low, high) if self._initialised else None
-        )
+        # Most ticks' QPs are solved exactly by a linear system or two. The first tick after a reset (or a failure)
+        # goes to ProxQP regardless, to build its workspace from a real problem.
+        joint_step = None
+        if self._initialised:
+            joint_step = self._closed_form_step(hessian, gradient, equality, equality_target, low, high)
         if joint_step is not None:
             status, iterations = IKStatus.SOLVED, 0
         else:
@@ -433,7 +434,7 @@ class WholeBodyIK:
             solve_time_us=(time.perf_counter() - start) * 1e6,
         )
 
-    def _interior_step(
+    def _closed_form_step(
         self,
         hessian: np.ndarray,
         gradient: np.ndarray,
@@ -442,13 +443,16 @@ class WholeBodyIK:
         low: np.ndarray,
         high: np.ndarray,
     ) -> np.ndarray | None:
-        r"""The tick's QP solution if no bound of the box is active, else ``None``.
+        r"""The tick's exact QP solution when one or two linear solves find it, else ``None`` (ProxQP's turn).
 
         Without the box the QP is :math:`\min \tfrac12 x^T H x + g^T x` s.t. :math:`A x = b`, solved by its KKT system
         :math:`[[H, A^T], [A, 0]] [x; y] = [-g; b]` (``H`` is positive definite; ``A``, the right sole's reduced
         rows, has full rank unless the right leg is singular, which the LU reports). An ``x`` strictly inside the box
-        is then the optimum of the whole convex QP, exact rather than to ProxQP's tolerance, and it needs no
-        iteration; otherwise ProxQP deals with the active bounds. Step units: rad (m for prismatic joints).
+        is the optimum of the whole convex QP. Otherwise the joints that reached the box are held at the bound they
+        reached (one more KKT solve, with those as equality rows too); that is the optimum if every other joint is
+        strictly inside and each held joint's multiplier pushes against its bound (the KKT conditions, to ProxQP's
+        own dual tolerance ``eps_abs``). The common case: a joint standing at its position limit (TALOS's grippers).
+        Exact rather than to ProxQP's tolerance, and no iterations. Step units: rad (m for prismatic joints).
         """
         kkt, right, n = self._step_kkt, self._step_kkt_right, hessian.shape[0]
         kkt[:n, :n] = hessian
@@ -457,10 +461,30 @@ class WholeBodyIK:
         np.negative(gradient, out=right[:n])
         right[n:] = equality_target
         _, _, solution, info = _lu_solve(kkt, right)
+        if info != 0:
+            return None
         step = solution[:n]
-        # NaNs compare false, so a singular or non-finite system falls through to ProxQP too. (count_nonzero is the
+        # NaNs compare false: a non-finite step is never inside, and fails every test below. (count_nonzero is the
         # cheapest reduction of a boolean array.)
-        if info == 0 and np.count_nonzero((step > low) & (step < high)) == n:
+        inside = (step > low) & (step < high)
+        if np.count_nonzero(inside) == n:
+            return step
+        held = np.flatnonzero(~inside)
+        at_high = step[held] >= high[held]
+        bounds = np.where(at_high, high[held], low[held])
+        size, rows = n + 6 + held.size, np.arange(n + 6, n + 6 + held.size)
+        held_kkt = np.zeros((size, size))
+        held_kkt[: n + 6, : n + 6] = kkt
+        held_kkt[rows, held] = held_kkt[held, rows] = 1.0
+        _, _, solution, info = _lu_solve(held_kkt, np.concatenate((right, bounds)))
+        step, multipliers = solution[:n], solution[n + 6 :]
+        inside = (step > low) & (step < high)
+        inside[held] = True  # the held joints are checked through their multipliers instead
+        # Stationarity H x + g + Aᵀy + z = 0 with z ≥ 0 at an upper bound, z ≤ 0 at a lower one.
+        tolerance = self._eps_abs
+        pushing = np.where(at_high, multipliers >= -tolerance, multipliers <= tolerance)
+        if info == 0 and np.count_nonzero(inside) == n and np.count_nonzero(pushing) == held.size:
+            step[held] = bounds  # exactly on the bound, not a rounding off it
             return step
         return None
 

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
+import proxsuite
 import pytest
 from conftest import cached_robot, random_configuration
 
@@ -227,13 +228,14 @@ def test_feed_forward_shares_the_weight_by_where_the_com_is():
     assert np.abs(standing.tau_Nm).max() > 1.0
 
 
-def test_a_tick_with_no_active_bound_is_the_qp_optimum_without_iterations():
-    """Ticks whose box is inactive take the equality-constrained optimum in closed form: the same step as ProxQP
-    solving the same QP tightly; a tick with an active bound still goes to ProxQP and keeps the limits."""
+def test_closed_form_ticks_are_the_qp_optimum_and_the_limits_hold_when_proxqp_is_needed():
+    """Ticks solved in closed form (TALOS's grippers stand at their limit, so most of these hold a bound) give the
+    step ProxQP gives when it solves the same QP tightly; far targets, which the velocity limits cut short, still go
+    to ProxQP and keep the limits."""
     robot = cached_robot("talos")
     fast = WholeBodyIK(robot, dt_s=1e-3)
     tight = WholeBodyIK(robot, dt_s=1e-3, eps_abs=1e-11, max_iterations=1000)
-    tight._interior_step = lambda *problem: None  # always ProxQP
+    tight._closed_form_step = lambda *problem: None  # always ProxQP
     lower0, upper0 = robot.sub_coms(robot.q_standing)
     q, closed_form = robot.q_standing, 0
     for tick in range(100):
@@ -250,6 +252,32 @@ def test_a_tick_with_no_active_bound_is_the_qp_optimum_without_iterations():
     assert result.status is IKStatus.SOLVED and result.iterations > 0
     assert np.all(np.abs(result.v_ref[6:]) <= robot.model.velocityLimit[6:] + 1e-12)
 
+
+
+def test_the_closed_form_step_is_the_optimum_of_random_box_qps_or_declines():
+    """On random QPs of the IK's shape, many with bounds at zero (joints at a limit): whenever the closed form
+    answers, with or without holding joints at bounds, it is the tightly solved optimum; otherwise it declines."""
+    ik = WholeBodyIK(cached_robot("g1"))
+    n = ik.free_v_indices.size
+    rng = np.random.default_rng(3)
+    answered = held = 0
+    for _ in range(300):
+        tasks = 10.0 * rng.normal(size=(9, n))
+        hessian, gradient = tasks.T @ tasks + np.eye(n), rng.choice([0.1, 1.0, 10.0]) * rng.normal(size=n)
+        equality, target = rng.normal(size=(6, n)), 0.1 * rng.normal(size=6)
+        low, high = -rng.uniform(0.0, 3.0, n), rng.uniform(0.0, 3.0, n)
+        low[rng.random(n) < 0.2], high[rng.random(n) < 0.2] = 0.0, 0.0
+        step = ik._closed_form_step(hessian, gradient, equality, target, low, high)
+        if step is None:
+            continue
+        qp = proxsuite.proxqp.dense.QP(n, 6, 0, True)
+        qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.max_iter = 1e-12, 0.0, 100000
+        qp.init(hessian, gradient, equality, target, None, None, None, low, high)
+        qp.solve()
+        assert np.abs(step - qp.results.x).max() <= 1e-9
+        answered += 1
+        held += np.any((step == low) | (step == high))
+    assert answered >= 10 and held >= 5
 
 def test_accelerations_and_feedforward_share_kinematics_only_at_the_same_configuration():
     robot = cached_robot("talos")
