@@ -29,11 +29,11 @@ then
 - the box merges the joint position limits (``q + Δq`` stays inside) and the URDF velocity limits
   (``|Δq| <= v_max Δt``).
 
-Most ticks' QPs are solved exactly by one or two KKT systems, one LU each: the equality-constrained optimum, and if
-that leaves the box, the same with the joints that left it held at their bounds (``WholeBodyIK._closed_form_step``).
-When that is not the optimum, ProxQP's dense backend solves the QP; its workspace is built once, then updated and
-warm-started from its previous solution. With the arms tied the arm joints are not variables at all, so they keep
-their angles exactly. In a robot loop::
+Most ticks' QPs are solved exactly by one KKT system, one LU: the equality-constrained optimum with the joints that
+stand at a bound held there, found by a short active-set search that starts from the previous tick's
+(``WholeBodyIK._closed_form_step``). When that does not find the optimum, ProxQP's dense backend solves the QP; its
+workspace is built once, then updated and warm-started from its previous solution. With the arms tied the arm joints
+are not variables at all, so they keep their angles exactly. In a robot loop::
 
     ik = WholeBodyIK(robot)                                   # soles held where they are at the standing posture
     lower, upper = robot.sub_coms_from_pendulum(sagittal_ref, frontal_ref)
@@ -159,6 +159,9 @@ class FeedForward:
     left_share: float
 
 
+CLOSED_FORM_ATTEMPTS = 4
+"""KKT systems a tick may try before leaving its QP to ProxQP (see ``WholeBodyIK._closed_form_step``)."""
+
 MAX_INNER_ITERATIONS = 30
 """Cap of ProxQP's inner iterations per outer one; a tick usually needs 1-10 iterations in all."""
 
@@ -256,6 +259,11 @@ class WholeBodyIK:
         self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
         # The closed-form step's KKT system (see _closed_form_step): n free joints, six equality rows.
         self._step_kkt, self._step_kkt_right = np.zeros((n + 6, n + 6)), np.zeros(n + 6)
+        # A held joint whose multiplier is this far on the wrong side (cost per rad) is within about 1e-10 rad of the
+        # exact optimum: the Hessian is at least the posture weight along every joint.
+        self._multiplier_tolerance = 1e-10 * self._posture_weight
+        # The joints the last closed-form step held at a bound, and whether at the upper one (reset with the workspace).
+        self._no_held_joints = (np.zeros(0, dtype=int), np.zeros(0, dtype=bool))
         self._contact_weighting = np.empty(12)
         self._zero_acceleration = np.zeros(model.nv)
         # accelerations(): task weights per row, the regularisation of the base (a tiny one) and of the joints
@@ -295,6 +303,7 @@ class WholeBodyIK:
     def _new_workspace(self) -> None:
         """A fresh ProxQP workspace, filled by the next tick (``init``) and updated by the ones after."""
         self._qp = proxsuite.proxqp.dense.QP(self.free_v_indices.size, 6, 0, True)
+        self._held_joints = self._no_held_joints
         settings = self._qp.settings
         settings.eps_abs = self._eps_abs
         settings.eps_rel = 0.0
@@ -443,16 +452,19 @@ class WholeBodyIK:
         low: np.ndarray,
         high: np.ndarray,
     ) -> np.ndarray | None:
-        r"""The tick's exact QP solution when one or two linear solves find it, else ``None`` (ProxQP's turn).
+        r"""The tick's exact QP solution when a few linear solves find it, else ``None`` (ProxQP's turn).
 
-        Without the box the QP is :math:`\min \tfrac12 x^T H x + g^T x` s.t. :math:`A x = b`, solved by its KKT system
-        :math:`[[H, A^T], [A, 0]] [x; y] = [-g; b]` (``H`` is positive definite; ``A``, the right sole's reduced
-        rows, has full rank unless the right leg is singular, which the LU reports). An ``x`` strictly inside the box
-        is the optimum of the whole convex QP. Otherwise the joints that reached the box are held at the bound they
-        reached (one more KKT solve, with those as equality rows too); that is the optimum if every other joint is
-        strictly inside and each held joint's multiplier pushes against its bound (the KKT conditions, to ProxQP's
-        own dual tolerance ``eps_abs``). The common case: a joint standing at its position limit (TALOS's grippers).
-        Exact rather than to ProxQP's tolerance, and no iterations. Step units: rad (m for prismatic joints).
+        A short primal-dual active-set search. With a set of joints held at one of their bounds, the QP
+        :math:`\min \tfrac12 x^T H x + g^T x` s.t. :math:`A x = b`, :math:`x_h = \text{bound}_h` is one KKT system,
+        :math:`[[H, A^T, E^T], [A, 0, 0], [E, 0, 0]] [x; y; z] = [-g; b; \text{bound}_h]` (``H`` is positive
+        definite; ``A``, the right sole's reduced rows, has full rank unless the right leg is singular, which the LU
+        reports). Its solution is the optimum of the whole convex QP when every other joint is strictly inside the
+        box and each held joint's multiplier ``z`` pushes against its bound (``z >= 0`` at an upper bound, ``<= 0`` at
+        a lower one, to a tolerance worth 1e-10 rad): the KKT conditions. The search starts from the previous tick's
+        held joints (a joint standing at its position limit, like TALOS's grippers, stays held); if they no longer
+        fit, from none, then it releases the joints pulling away from their bound and holds those that left the box;
+        after :data:`CLOSED_FORM_ATTEMPTS` systems it gives up. Exact rather than to ProxQP's tolerance, and no
+        iterations. Step units: rad (m for prismatic joints).
         """
         kkt, right, n = self._step_kkt, self._step_kkt_right, hessian.shape[0]
         kkt[:n, :n] = hessian
@@ -460,32 +472,41 @@ class WholeBodyIK:
         kkt[n:, :n] = equality
         np.negative(gradient, out=right[:n])
         right[n:] = equality_target
-        _, _, solution, info = _lu_solve(kkt, right)
-        if info != 0:
-            return None
-        step = solution[:n]
-        # NaNs compare false: a non-finite step is never inside, and fails every test below. (count_nonzero is the
-        # cheapest reduction of a boolean array.)
-        inside = (step > low) & (step < high)
-        if np.count_nonzero(inside) == n:
-            return step
-        held = np.flatnonzero(~inside)
-        at_high = step[held] >= high[held]
-        bounds = np.where(at_high, high[held], low[held])
-        size, rows = n + 6 + held.size, np.arange(n + 6, n + 6 + held.size)
-        held_kkt = np.zeros((size, size))
-        held_kkt[: n + 6, : n + 6] = kkt
-        held_kkt[rows, held] = held_kkt[held, rows] = 1.0
-        _, _, solution, info = _lu_solve(held_kkt, np.concatenate((right, bounds)))
-        step, multipliers = solution[:n], solution[n + 6 :]
-        inside = (step > low) & (step < high)
-        inside[held] = True  # the held joints are checked through their multipliers instead
-        # Stationarity H x + g + Aᵀy + z = 0 with z ≥ 0 at an upper bound, z ≤ 0 at a lower one.
-        tolerance = self._eps_abs
-        pushing = np.where(at_high, multipliers >= -tolerance, multipliers <= tolerance)
-        if info == 0 and np.count_nonzero(inside) == n and np.count_nonzero(pushing) == held.size:
-            step[held] = bounds  # exactly on the bound, not a rounding off it
-            return step
+        held, at_high = self._held_joints
+        tolerance = self._multiplier_tolerance
+        for attempt in range(CLOSED_FORM_ATTEMPTS):
+            if held.size:
+                bounds = np.where(at_high, high[held], low[held])
+                size, rows = n + 6 + held.size, np.arange(n + 6, n + 6 + held.size)
+                system = np.zeros((size, size))
+                system[: n + 6, : n + 6] = kkt
+                system[rows, held] = system[held, rows] = 1.0
+                _, _, solution, info = _lu_solve(system, np.concatenate((right, bounds)))
+                multipliers = solution[n + 6 :]
+                pushing = np.where(at_high, multipliers >= -tolerance, multipliers <= tolerance)
+            else:  # the common case: the problem without the box
+                _, _, solution, info = _lu_solve(kkt, right)
+                pushing = held.astype(bool)
+            if info != 0:
+                return None
+            step = solution[:n]
+            # NaNs compare false: a non-finite step is never inside, and fails every test. (count_nonzero is the
+            # cheapest reduction of a boolean array.)
+            inside = (step > low) & (step < high)
+            inside[held] = True  # held joints are judged by their multipliers
+            if np.count_nonzero(inside) == n and np.count_nonzero(pushing) == held.size:
+                self._held_joints = held, at_high
+                if held.size:
+                    step[held] = bounds  # exactly on the bound, not a rounding off it
+                return step
+            if attempt == 0 and held.size:
+                # The previous tick's set no longer fits: start again from the problem without the box.
+                held, at_high = self._no_held_joints
+                continue
+            # Next guess: keep the held joints that push, add the ones that left the box at the bound they crossed.
+            leaving = np.flatnonzero(~inside)
+            held = np.concatenate((held[pushing], leaving))
+            at_high = np.concatenate((at_high[pushing], step[leaving] >= high[leaving]))
         return None
 
     def _step_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
