@@ -2,8 +2,8 @@
 
 Both run the same closed loop at 1 kHz from the standing posture, ``q <- q_ref`` every tick, tracking sub-CoM
 references that sway 2 cm (upper) and 1 cm (lower) forward and sideways at 1 Hz. dipmpc: both soles fixed (hard),
-lower- and upper-CoM tasks, trunk orientation, posture, joint position and velocity limits, ProxQP dense
-warm-started. pink (``pin-pink``): both soles as hard frame constraints, a CoM task on the total CoM of the same
+lower- and upper-CoM tasks, trunk orientation, posture, joint position and velocity limits; its QP solved by one
+KKT system when the previous tick's active bounds still fit, else by ProxQP dense warm-started. pink (``pin-pink``): both soles as hard frame constraints, a CoM task on the total CoM of the same
 references, the same trunk-orientation and posture tasks and weights, its default configuration and velocity
 limits, warm-started from the previous step; every QP solver installed for qpsolvers among proxqp, daqp and
 quadprog is timed, and the fastest is the ``pink`` row. A tick is timed whole: kinematics, QP, integration.
