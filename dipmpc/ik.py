@@ -266,20 +266,19 @@ class WholeBodyIK:
         self._no_held_joints = (np.zeros(0, dtype=int), np.zeros(0, dtype=bool))
         self._contact_weighting = np.empty(12)
         self._zero_acceleration = np.zeros(model.nv)
-        # accelerations(): task weights per row, the regularisation of the base (a tiny one) and of the joints
-        # (the posture weight), and the KKT system's buffers; with the arms tied, one constant row per arm joint
-        # holds its acceleration at zero.
+        # accelerations(): its variables, the base and the free joints (tied arms are not variables: their
+        # acceleration is zero), as columns of v and as entries of the joints' posture; the task weights per row;
+        # the regularisation of the base (a tiny one) and of the joints (the posture weight); the KKT buffers.
+        all_free = n == model.nv - 6
+        self._acceleration_columns = slice(None) if all_free else np.concatenate((np.arange(6), self.free_v_indices))
+        self._acceleration_joints = slice(None) if all_free else self.free_v_indices - 6
         self._acceleration_task_weights = np.repeat(
             [weights.lower_com_per_m2, weights.upper_com_per_m2, weights.trunk_per_rad2], 3
         )
-        self._acceleration_regularisation = np.full(model.nv, self._posture_weight)
+        self._acceleration_regularisation = np.full(6 + n, self._posture_weight)
         self._acceleration_regularisation[:6] = 1e-6
         self._acceleration_targets = np.zeros(9)
-        tied = robot.arm_v_indices if self.arms_tied else np.zeros(0, dtype=int)
-        size = model.nv + 12 + tied.size
-        self._kkt, self._kkt_right = np.zeros((size, size)), np.zeros(size)
-        for row, index in enumerate(tied, start=model.nv + 12):
-            self._kkt[row, index] = self._kkt[index, row] = 1.0
+        self._kkt, self._kkt_right = np.zeros((6 + n + 12, 6 + n + 12)), np.zeros(6 + n + 12)
         self._kinematics = _Kinematics(self)
 
         self._eps_abs, self._max_iterations = eps_abs, max_iterations
@@ -649,26 +648,34 @@ class WholeBodyIK:
         stiffness, damping = trunk_gains
         targets[6:9] = stiffness * trunk_error - damping * trunk_velocity - trunk_drift
 
-        # The KKT system [[H, Cᵀ], [C, 0]] [a; λ] = [g; -J̇_f v], written into a buffer whose constant blocks (the
-        # arms' locking rows) are set once in __init__.
-        kkt, right = self._kkt, self._kkt_right
+        # The KKT system [[H, Cᵀ], [C, 0]] [a; λ] = [g; -J̇_f v] in the m variables (all of v unless arms are tied),
+        # written into preallocated buffers.
+        kkt, right, columns = self._kkt, self._kkt_right, self._acceleration_columns
+        m = kkt.shape[0] - 12
+        tasks, soles = tasks[:, columns], kinematics.soles[:, columns]  # views when every joint is free
         task_weights = self._acceleration_task_weights
-        np.matmul(tasks.T, task_weights[:, None] * tasks, out=kkt[:nv, :nv])
-        kkt.ravel()[: nv * (kkt.shape[0] + 1) : kkt.shape[0] + 1] += self._acceleration_regularisation
-        np.matmul(tasks.T, task_weights * targets, out=right[:nv])
+        np.matmul(tasks.T, task_weights[:, None] * tasks, out=kkt[:m, :m])
+        kkt.ravel()[: m * (m + 13) : m + 13] += self._acceleration_regularisation
+        np.matmul(tasks.T, task_weights * targets, out=right[:m])
         stiffness, damping = posture_gains
         # The posture pulls the joints only (the base's regularisation targets zero).
-        right[6:nv] += self._posture_weight * (stiffness * kinematics.posture_difference - damping * v[6:])
-        kkt[nv : nv + 12, :nv] = kinematics.soles
-        kkt[:nv, nv : nv + 12] = kinematics.soles.T
-        for row, frame in zip((nv, nv + 6), self.robot.sole_frame_ids):
+        joints = self._acceleration_joints
+        posture = stiffness * kinematics.posture_difference[joints] - damping * v[6:][joints]
+        right[6:m] += self._posture_weight * posture
+        kkt[m:, :m] = soles
+        kkt[:m, m:] = soles.T
+        for row, frame in zip((m, m + 6), self.robot.sole_frame_ids):
             drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
             right[row : row + 6] = -drift.vector
         # LAPACK's LU directly: what np.linalg.solve calls, without its wrapping.
         _, _, solution, info = _lu_solve(kkt, right)
         if info > 0:
             raise np.linalg.LinAlgError("Singular matrix")
-        return solution[:nv]
+        if m == nv:
+            return solution[:nv]
+        accelerations = np.zeros(nv)
+        accelerations[columns] = solution[:m]
+        return accelerations
 
     # --- input checks --------------------------------------------------------------------------------------------
 
