@@ -29,9 +29,11 @@ then
 - the box merges the joint position limits (``q + Δq`` stays inside) and the URDF velocity limits
   (``|Δq| <= v_max Δt``).
 
-ProxQP's dense backend solves it; its workspace is built once, then updated and warm-started from the previous
-tick's solution every tick. With the arms tied the arm joints are not variables at all, so they keep their angles
-exactly. In a robot loop::
+Most ticks' QPs are solved exactly by one KKT system, one LU: the equality-constrained optimum with the joints that
+stand at a bound held there, found by a short active-set search that starts from the previous tick's
+(``WholeBodyIK._closed_form_step``). When that does not find the optimum, ProxQP's dense backend solves the QP; its
+workspace is built once, then updated and warm-started from its previous solution. With the arms tied the arm joints
+are not variables at all, so they keep their angles exactly. In a robot loop::
 
     ik = WholeBodyIK(robot)                                   # soles held where they are at the standing posture
     lower, upper = robot.sub_coms_from_pendulum(sagittal_ref, frontal_ref)
@@ -49,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import proxsuite
+from scipy.linalg.lapack import dgesv as _lu_solve
 
 from .errors import ConfigurationError
 from .humanoid import Humanoid
@@ -119,7 +122,7 @@ class IKResult:
         foot_error_m: Larger translation error of the two soles from their reference placements at the input ``q``
             (m, the translation of ``log6``: the distance, to first order).
         status: See :class:`IKStatus`.
-        iterations: ProxQP iterations.
+        iterations: ProxQP iterations; 0 when the QP was solved in closed form (most ticks).
         solve_time_us: Wall time of the whole tick (kinematics, QP, integration), µs.
     """
 
@@ -155,6 +158,9 @@ class FeedForward:
     right_wrench: np.ndarray
     left_share: float
 
+
+CLOSED_FORM_ATTEMPTS = 4
+"""KKT systems a tick may try before leaving its QP to ProxQP (see ``WholeBodyIK._closed_form_step``)."""
 
 MAX_INNER_ITERATIONS = 30
 """Cap of ProxQP's inner iterations per outer one; a tick usually needs 1-10 iterations in all."""
@@ -251,9 +257,29 @@ class WholeBodyIK:
         self._step = np.zeros(model.nv)
         half_length_m = 0.5 * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])
         self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
-        self._contact_base = np.empty((6, 12))  # [J_L,base^T  J_R,base^T]
+        # The closed-form step's KKT system (see _closed_form_step): n free joints, six equality rows.
+        self._step_kkt, self._step_kkt_right = np.zeros((n + 6, n + 6)), np.zeros(n + 6)
+        # A held joint whose multiplier is this far on the wrong side (cost per rad) is within about 1e-10 rad of the
+        # exact optimum: the Hessian is at least the posture weight along every joint.
+        self._multiplier_tolerance = 1e-10 * self._posture_weight
+        # The joints the last closed-form step held at a bound, and whether at the upper one (reset with the workspace).
+        self._no_held_joints = (np.zeros(0, dtype=int), np.zeros(0, dtype=bool))
         self._contact_weighting = np.empty(12)
         self._zero_acceleration = np.zeros(model.nv)
+        # accelerations(): its variables, the base and the free joints (tied arms are not variables: their
+        # acceleration is zero), as columns of v and as entries of the joints' posture; the task weights per row;
+        # the regularisation of the base (a tiny one) and of the joints (the posture weight); the KKT buffers.
+        all_free = n == model.nv - 6
+        self._acceleration_columns = slice(None) if all_free else np.concatenate((np.arange(6), self.free_v_indices))
+        self._acceleration_joints = slice(None) if all_free else self.free_v_indices - 6
+        self._acceleration_task_weights = np.repeat(
+            [weights.lower_com_per_m2, weights.upper_com_per_m2, weights.trunk_per_rad2], 3
+        )
+        self._acceleration_regularisation = np.full(6 + n, self._posture_weight)
+        self._acceleration_regularisation[:6] = 1e-6
+        self._acceleration_targets = np.zeros(9)
+        self._kkt, self._kkt_right = np.zeros((6 + n + 12, 6 + n + 12)), np.zeros(6 + n + 12)
+        self._kinematics = _Kinematics(self)
 
         self._eps_abs, self._max_iterations = eps_abs, max_iterations
         self.reset()
@@ -276,6 +302,7 @@ class WholeBodyIK:
     def _new_workspace(self) -> None:
         """A fresh ProxQP workspace, filled by the next tick (``init``) and updated by the ones after."""
         self._qp = proxsuite.proxqp.dense.QP(self.free_v_indices.size, 6, 0, True)
+        self._held_joints = self._no_held_joints
         settings = self._qp.settings
         settings.eps_abs = self._eps_abs
         settings.eps_rel = 0.0
@@ -371,23 +398,31 @@ class WholeBodyIK:
         gradient = -(tasks.T @ task_targets) - self._posture_weight * posture_step
         low, high = self._step_box(q)
 
-        qp = self._qp
+        equality, equality_target = reduced[15:21, :-1], reduced[15:21, -1]
+        # Most ticks' QPs are solved exactly by a linear system or two. The first tick after a reset (or a failure)
+        # goes to ProxQP regardless, to build its workspace from a real problem.
+        joint_step = None
         if self._initialised:
-            qp.update(hessian, gradient, reduced[15:21, :-1], reduced[15:21, -1].copy(), None, None, None, low, high)
+            joint_step = self._closed_form_step(hessian, gradient, equality, equality_target, low, high)
+        if joint_step is not None:
+            status, iterations = IKStatus.SOLVED, 0
         else:
-            # The first tick after a reset builds the workspace, and its preconditioner, from a real problem.
-            qp.init(hessian, gradient, reduced[15:21, :-1], reduced[15:21, -1].copy(), None, None, None, low, high)
-            self._initialised = True
-        qp.solve()
-        results = qp.results
-        joint_step = results.x
-        status = _SOLVER_STATUS.get(results.info.status, IKStatus.FAILED)
-        # A solved problem has a finite solution; an interrupted one may not.
-        interrupted = status is IKStatus.MAX_ITERATIONS
-        if status is IKStatus.FAILED or (interrupted and not math.isfinite(joint_step @ joint_step)):
-            return self._fail(q, lower_target, upper_target, start)
-        # The solver meets the box to its tolerance only; clipping makes the limits exact.
-        joint_step = np.minimum(np.maximum(joint_step, low), high)
+            qp = self._qp
+            if self._initialised:
+                qp.update(hessian, gradient, equality, equality_target.copy(), None, None, None, low, high)
+            else:
+                qp.init(hessian, gradient, equality, equality_target.copy(), None, None, None, low, high)
+                self._initialised = True
+            qp.solve()
+            results = qp.results
+            joint_step = results.x
+            status, iterations = _SOLVER_STATUS.get(results.info.status, IKStatus.FAILED), results.info.iter
+            # A solved problem has a finite solution; an interrupted one may not.
+            interrupted = status is IKStatus.MAX_ITERATIONS
+            if status is IKStatus.FAILED or (interrupted and not math.isfinite(joint_step @ joint_step)):
+                return self._fail(q, lower_target, upper_target, start)
+            # The solver meets the box to its tolerance only; clipping makes the limits exact.
+            joint_step = np.minimum(np.maximum(joint_step, low), high)
         step = self._step
         step[:6] = base[:, -1] - base[:, :-1] @ joint_step
         step[self._joint_step_slice] = joint_step
@@ -403,9 +438,75 @@ class WholeBodyIK:
             trunk_residual_rad=residuals[6:9],
             foot_error_m=math.sqrt(max(left_sole @ left_sole, right_sole @ right_sole)),
             status=status,
-            iterations=results.info.iter,
+            iterations=iterations,
             solve_time_us=(time.perf_counter() - start) * 1e6,
         )
+
+    def _closed_form_step(
+        self,
+        hessian: np.ndarray,
+        gradient: np.ndarray,
+        equality: np.ndarray,
+        equality_target: np.ndarray,
+        low: np.ndarray,
+        high: np.ndarray,
+    ) -> np.ndarray | None:
+        r"""The tick's exact QP solution when a few linear solves find it, else ``None`` (ProxQP's turn).
+
+        A short primal-dual active-set search. With a set of joints held at one of their bounds, the QP
+        :math:`\min \tfrac12 x^T H x + g^T x` s.t. :math:`A x = b`, :math:`x_h = \text{bound}_h` is one KKT system,
+        :math:`[[H, A^T, E^T], [A, 0, 0], [E, 0, 0]] [x; y; z] = [-g; b; \text{bound}_h]` (``H`` is positive
+        definite; ``A``, the right sole's reduced rows, has full rank unless the right leg is singular, which the LU
+        reports). Its solution is the optimum of the whole convex QP when every other joint is strictly inside the
+        box and each held joint's multiplier ``z`` pushes against its bound (``z >= 0`` at an upper bound, ``<= 0`` at
+        a lower one, to a tolerance worth 1e-10 rad): the KKT conditions. The search starts from the previous tick's
+        held joints (a joint standing at its position limit, like TALOS's grippers, stays held); if they no longer
+        fit, from none, then it releases the joints pulling away from their bound and holds those that left the box;
+        after :data:`CLOSED_FORM_ATTEMPTS` systems it gives up. Exact rather than to ProxQP's tolerance, and no
+        iterations. Step units: rad (m for prismatic joints).
+        """
+        kkt, right, n = self._step_kkt, self._step_kkt_right, hessian.shape[0]
+        kkt[:n, :n] = hessian
+        kkt[:n, n:] = equality.T
+        kkt[n:, :n] = equality
+        np.negative(gradient, out=right[:n])
+        right[n:] = equality_target
+        held, at_high = self._held_joints
+        tolerance = self._multiplier_tolerance
+        for attempt in range(CLOSED_FORM_ATTEMPTS):
+            if held.size:
+                bounds = np.where(at_high, high[held], low[held])
+                size, rows = n + 6 + held.size, np.arange(n + 6, n + 6 + held.size)
+                system = np.zeros((size, size))
+                system[: n + 6, : n + 6] = kkt
+                system[rows, held] = system[held, rows] = 1.0
+                _, _, solution, info = _lu_solve(system, np.concatenate((right, bounds)))
+                multipliers = solution[n + 6 :]
+                pushing = np.where(at_high, multipliers >= -tolerance, multipliers <= tolerance)
+            else:  # the common case: the problem without the box
+                _, _, solution, info = _lu_solve(kkt, right)
+                pushing = held.astype(bool)
+            if info != 0:
+                return None
+            step = solution[:n]
+            # NaNs compare false: a non-finite step is never inside, and fails every test. (count_nonzero is the
+            # cheapest reduction of a boolean array.)
+            inside = (step > low) & (step < high)
+            inside[held] = True  # held joints are judged by their multipliers
+            if np.count_nonzero(inside) == n and np.count_nonzero(pushing) == held.size:
+                self._held_joints = held, at_high
+                if held.size:
+                    step[held] = bounds  # exactly on the bound, not a rounding off it
+                return step
+            if attempt == 0 and held.size:
+                # The previous tick's set no longer fits: start again from the problem without the box.
+                held, at_high = self._no_held_joints
+                continue
+            # Next guess: keep the held joints that push, add the ones that left the box at the bound they crossed.
+            leaving = np.flatnonzero(~inside)
+            held = np.concatenate((held[pushing], leaving))
+            at_high = np.concatenate((at_high[pushing], step[leaving] >= high[leaving]))
+        return None
 
     def _step_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the free joints' ``Δq``: velocity limits times ``dt``, intersected with what keeps the joints
@@ -459,35 +560,33 @@ class WholeBodyIK:
             v: Velocity (nv); zero when omitted (pure gravity compensation).
             a: Acceleration (nv), e.g. that of the IK's references; zero when omitted.
 
-        Numbers in, numbers out: a non-finite ``q`` or ``v`` gives non-finite torques, so check them first.
+        The kinematics at ``q`` are shared with :meth:`accelerations` called at the same ``q`` (see
+        :class:`_Kinematics`). Numbers in, numbers out: a non-finite ``q`` or ``v`` gives non-finite torques, so
+        check them first.
         """
         q = self._check_configuration(q)
         model, data = self._model, self._feedforward_data
         if v is None and a is None:
             dynamics = pin.computeGeneralizedGravity(model, data, q).copy()
         else:
-            velocity = self._zero_acceleration if v is None else np.asarray(v, dtype=float)
-            acceleration = self._zero_acceleration if a is None else np.asarray(a, dtype=float)
-            for name, vector in (("v", velocity), ("a", acceleration)):
-                if vector.shape != (self._nv,):
-                    raise ValueError(f"{name} must have shape ({self._nv},) for {self.robot.name}, got {vector.shape}")
+            velocity = self._zero_acceleration if v is None else self._check_tangent(v, "v")
+            acceleration = self._zero_acceleration if a is None else self._check_tangent(a, "a")
             dynamics = pin.rnea(model, data, q, velocity, acceleration).copy()
-        pin.jacobianCenterOfMass(model, data, q, False)
-        left_frame, right_frame = self.robot.sole_frame_ids
-        left_x, left_y, _ = pin.updateFramePlacement(model, data, left_frame).translation
-        right_x, right_y, _ = pin.updateFramePlacement(model, data, right_frame).translation
-        com_x, com_y, _ = data.com[0]
+        kinematics = self._kinematics.at(q)
+        left_x, left_y, right_x, right_y = kinematics.sole_xy
+        com_x, com_y = kinematics.com_xy
         across_x, across_y = left_x - right_x, left_y - right_y
         along = ((com_x - right_x) * across_x + (com_y - right_y) * across_y) / (across_x**2 + across_y**2)
         share = min(max(along, 0.0), 1.0)
-        left_jacobian = pin.getFrameJacobian(model, data, left_frame, pin.LOCAL_WORLD_ALIGNED)
-        right_jacobian = pin.getFrameJacobian(model, data, right_frame, pin.LOCAL_WORLD_ALIGNED)
-        base, weighting = self._contact_base, self._contact_weighting
-        base[:, :6], base[:, 6:] = left_jacobian[:, :6].T, right_jacobian[:, :6].T
+        base, weighting = kinematics.contact_base, self._contact_weighting
         np.multiply(self._wrench_scale, share, out=weighting[:6])
         np.multiply(self._wrench_scale, 1.0 - share, out=weighting[6:])
-        wrenches = weighting * (base.T @ np.linalg.solve((base * weighting) @ base.T, dynamics[:6]))
-        tau = dynamics[6:] - left_jacobian[:, 6:].T @ wrenches[:6] - right_jacobian[:, 6:].T @ wrenches[6:]
+        # A 6 x 6 system: LAPACK's LU directly (what np.linalg.solve calls, without its few µs of wrapping).
+        _, _, total, info = _lu_solve((base * weighting) @ base.T, dynamics[:6])
+        if info > 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        wrenches = weighting * (base.T @ total)
+        tau = dynamics[6:] - kinematics.sole_joint_columns_t @ wrenches
         return FeedForward(tau_Nm=tau, left_wrench=wrenches[:6], right_wrench=wrenches[6:], left_share=share)
 
     # --- accelerations --------------------------------------------------------------------------------------------
@@ -517,77 +616,76 @@ class WholeBodyIK:
         with the trunk's angular acceleration ``ω̇_t`` and the joints' ``a_p`` from PD laws (``(stiffness 1/s²,
         damping 1/s)`` gains) towards the trunk's reference orientation and the standing posture. Same weights
         as :meth:`solve`; arms tied stay still. Returns accelerations in Pinocchio's tangent space (m/s², rad/s²).
+
+        The position-level kinematics at ``q`` are computed once and shared with :meth:`feedforward` at the same
+        ``q``; only the velocity-dependent drifts are computed here.
         """
-        model, data = self._model, self._feedforward_data
-        weights = self.weights
-        zero = self._zero_acceleration
+        q = self._check_configuration(q)
+        v = self._check_tangent(v, "v")
+        model, data, nv = self._model, self._feedforward_data, self._nv
         waist = self.robot.waist_joint_id
-        # One pass gives the joint Jacobians (for the frames below) and the sub-CoM Jacobians; it is done first
-        # because it recomputes the kinematics without velocity, which the drifts below need.
-        com_jacobian = pin.jacobianCenterOfMass(model, data, q, True).copy()
-        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
-        lower_jacobian = self._lower_from_com * com_jacobian - self._lower_from_upper * upper_jacobian
-        pin.forwardKinematics(model, data, q, v, zero)
-        pin.centerOfMass(model, data, q, v, zero, True)
+        kinematics = self._kinematics.at(q)
+        tasks = kinematics.tasks
+        # The drifts J̇v: one second-order pass (it runs the forward kinematics with v and a = 0 itself).
+        pin.centerOfMass(model, data, q, v, self._zero_acceleration, True)
         # centerOfMass leaves subtree accelerations in their joint's frame.
         upper_drift = data.oMi[waist].rotation @ data.acom[waist]
-        total_drift = data.acom[0].copy()
-        lower_drift = self._lower_from_com * total_drift - self._lower_from_upper * upper_drift
+        lower_drift = self._lower_from_com * data.acom[0] - self._lower_from_upper * upper_drift
         lower_acceleration = np.array(lower_com_acceleration, dtype=float)
         upper_acceleration = np.array(upper_com_acceleration, dtype=float)
         if com_references is not None:
             lower_ref, upper_ref, lower_rate, upper_rate = com_references
             stiffness, damping = com_gains
-            upper_now = data.oMi[waist].act(data.com[waist])
-            lower_now = self._lower_from_com * data.com[0] - self._lower_from_upper * upper_now
-            lower_acceleration += stiffness * (lower_ref - lower_now) + damping * (lower_rate - lower_jacobian @ v)
-            upper_acceleration += stiffness * (upper_ref - upper_now) + damping * (upper_rate - upper_jacobian @ v)
-        rows, targets, row_weights = [], [], []
-        rows += [lower_jacobian, upper_jacobian]
-        targets += [lower_acceleration - lower_drift, upper_acceleration - upper_drift]
-        row_weights += [weights.lower_com_per_m2] * 3 + [weights.upper_com_per_m2] * 3
-        trunk = pin.updateFramePlacement(model, data, self.trunk_frame_id)
-        trunk_jacobian = pin.getFrameJacobian(model, data, self.trunk_frame_id, pin.LOCAL)[3:]
+            lower_now, upper_now = kinematics.lower_com, kinematics.upper_com
+            lower_acceleration += stiffness * (lower_ref - lower_now) + damping * (lower_rate - tasks[0:3] @ v)
+            upper_acceleration += stiffness * (upper_ref - upper_now) + damping * (upper_rate - tasks[3:6] @ v)
+        targets = self._acceleration_targets
+        targets[0:3] = lower_acceleration - lower_drift
+        targets[3:6] = upper_acceleration - upper_drift
         trunk_drift = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, pin.LOCAL).angular
         trunk_velocity = pin.getFrameVelocity(model, data, self.trunk_frame_id, pin.LOCAL).angular
-        trunk_error = pin.log3(trunk.rotation.T @ self.trunk_rotation_reference)
+        trunk_error = pin.log3(kinematics.trunk_rotation.T @ self.trunk_rotation_reference)
         stiffness, damping = trunk_gains
-        rows.append(trunk_jacobian)
-        targets.append(stiffness * trunk_error - damping * trunk_velocity - trunk_drift)
-        row_weights += [weights.trunk_per_rad2] * 3
-        tasks = np.vstack(rows)
-        task_weights = np.array(row_weights)
-        hessian = tasks.T @ (task_weights[:, None] * tasks)
-        gradient = tasks.T @ (task_weights * np.concatenate(targets))
+        targets[6:9] = stiffness * trunk_error - damping * trunk_velocity - trunk_drift
+
+        # The KKT system [[H, Cᵀ], [C, 0]] [a; λ] = [g; -J̇_f v] in the m variables (all of v unless arms are tied),
+        # written into preallocated buffers.
+        kkt, right, columns = self._kkt, self._kkt_right, self._acceleration_columns
+        m = kkt.shape[0] - 12
+        tasks, soles = tasks[:, columns], kinematics.soles[:, columns]  # views when every joint is free
+        task_weights = self._acceleration_task_weights
+        np.matmul(tasks.T, task_weights[:, None] * tasks, out=kkt[:m, :m])
+        kkt.ravel()[: m * (m + 13) : m + 13] += self._acceleration_regularisation
+        np.matmul(tasks.T, task_weights * targets, out=right[:m])
         stiffness, damping = posture_gains
-        posture = np.zeros(model.nv)
-        posture[6:] = stiffness * pin.difference(model, q, self.robot.q_standing)[6:] - damping * v[6:]
-        regularisation = np.full(model.nv, self._posture_weight)
-        regularisation[:6] = 1e-6
-        hessian[np.diag_indices(model.nv)] += regularisation
-        gradient += regularisation * posture
-        feet = []
-        feet_drift = []
-        for frame in self.robot.sole_frame_ids:
-            feet.append(pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED))
+        # The posture pulls the joints only (the base's regularisation targets zero).
+        joints = self._acceleration_joints
+        posture = stiffness * kinematics.posture_difference[joints] - damping * v[6:][joints]
+        right[6:m] += self._posture_weight * posture
+        kkt[m:, :m] = soles
+        kkt[:m, m:] = soles.T
+        for row, frame in zip((m, m + 6), self.robot.sole_frame_ids):
             drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-            feet_drift.append(np.concatenate([drift.linear, drift.angular]))
-        if self.arms_tied:
-            for index in self.robot.arm_v_indices:
-                row = np.zeros(model.nv)
-                row[index] = 1.0
-                feet.append(row[None, :])
-                feet_drift.append(np.zeros(1))
-        constraints = np.vstack(feet)
-        n_constraints = constraints.shape[0]
-        kkt = np.zeros((model.nv + n_constraints, model.nv + n_constraints))
-        kkt[: model.nv, : model.nv] = hessian
-        kkt[: model.nv, model.nv :] = constraints.T
-        kkt[model.nv :, : model.nv] = constraints
-        right = np.concatenate([gradient, -np.concatenate(feet_drift)])
-        return np.linalg.solve(kkt, right)[: model.nv]
+            right[row : row + 6] = -drift.vector
+        # LAPACK's LU directly: what np.linalg.solve calls, without its wrapping.
+        _, _, solution, info = _lu_solve(kkt, right)
+        if info > 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        if m == nv:
+            return solution[:nv]
+        accelerations = np.zeros(nv)
+        accelerations[columns] = solution[:m]
+        return accelerations
 
     # --- input checks --------------------------------------------------------------------------------------------
+
+    def _check_tangent(self, x, name: str) -> np.ndarray:
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self._nv,):
+            return x
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self._nv,):
+            raise ValueError(f"{name} must have shape ({self._nv},) for {self.robot.name}, got {x.shape}")
+        return x
 
     def _check_configuration(self, q) -> np.ndarray:
         if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self._nq,):
@@ -606,6 +704,72 @@ class WholeBodyIK:
             raise ValueError(f"{name} must be a 3-vector (m or m/s, world frame), got shape {x.shape}")
         return x
 
+
+class _Kinematics:
+    """The position-level kinematics at one configuration that :meth:`WholeBodyIK.accelerations` and
+    :meth:`WholeBodyIK.feedforward` need, computed once per configuration.
+
+    A robot loop calls both with the same measured ``q`` every tick; :meth:`at` recomputes only when ``q``'s
+    value changed since the last call (compared byte for byte, so an array modified in place is seen), and
+    keeps copies, not views into a Pinocchio data that other computations overwrite.
+
+    Attributes, world frame unless said otherwise:
+        tasks: Rows of the acceleration tasks (9 x nv): lower-CoM and upper-CoM Jacobians (m per unit of v), then
+            the trunk's angular Jacobian (rad, trunk frame).
+        soles: Left then right sole Jacobians, world-aligned axes at the sole (12 x nv).
+        contact_base: Their base columns transposed, ``[J_L,base^T  J_R,base^T]`` (6 x 12).
+        sole_joint_columns_t: Their joint columns transposed (nv - 6 x 12).
+        lower_com, upper_com: Sub-CoMs (3, m).
+        com_xy, sole_xy: Ground projections of the whole CoM and of the two soles' origins (floats, m).
+        trunk_rotation: Orientation of the trunk link (3 x 3).
+        posture_difference: ``(q_standing ⊖ q)`` of the joints (nv - 6, rad).
+    """
+
+    def __init__(self, ik: "WholeBodyIK"):
+        model, robot = ik._model, ik.robot
+        self._model, self._data, self._robot = model, model.createData(), robot
+        self._lower_from_com, self._lower_from_upper = ik._lower_from_com, ik._lower_from_upper
+        self._trunk_frame_id = ik.trunk_frame_id
+        self._key: bytes | None = None
+        self.tasks = np.zeros((9, model.nv))
+        self.soles = np.zeros((12, model.nv))
+        self.contact_base = self.soles[:, :6].T
+        self.sole_joint_columns_t = self.soles[:, 6:].T
+        self.lower_com = np.zeros(3)
+        self.upper_com = np.zeros(3)
+        self.com_xy = (0.0, 0.0)
+        self.sole_xy = (0.0, 0.0, 0.0, 0.0)
+        self.trunk_rotation = np.eye(3)
+        self.posture_difference = np.zeros(model.nv - 6)
+
+    def at(self, q: np.ndarray) -> "_Kinematics":
+        """These kinematics at ``q`` (nq, a float64 array), computed if ``q`` differs from the last call's."""
+        key = q.tobytes()
+        if key == self._key:
+            return self
+        model, data, robot = self._model, self._data, self._robot
+        waist = robot.waist_joint_id
+        # One pass: joint placements and Jacobians, and the subtree CoMs (world frame) with their Jacobians.
+        com_jacobian = pin.jacobianCenterOfMass(model, data, q, True)
+        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
+        tasks = self.tasks
+        tasks[0:3] = self._lower_from_com * com_jacobian - self._lower_from_upper * upper_jacobian
+        tasks[3:6] = upper_jacobian
+        tasks[6:9] = pin.getFrameJacobian(model, data, self._trunk_frame_id, pin.LOCAL)[3:]
+        com, upper = data.com[0], data.com[waist]
+        self.com_xy = (float(com[0]), float(com[1]))
+        self.upper_com[:] = upper
+        self.lower_com[:] = self._lower_from_com * com - self._lower_from_upper * upper
+        self.trunk_rotation[:] = pin.updateFramePlacement(model, data, self._trunk_frame_id).rotation
+        left, right = robot.sole_frame_ids
+        left_x, left_y, _ = pin.updateFramePlacement(model, data, left).translation.tolist()
+        right_x, right_y, _ = pin.updateFramePlacement(model, data, right).translation.tolist()
+        self.sole_xy = (left_x, left_y, right_x, right_y)
+        self.soles[0:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)
+        self.soles[6:12] = pin.getFrameJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)
+        self.posture_difference[:] = pin.difference(model, q, robot.q_standing)[6:]
+        self._key = key
+        return self
 
 def _trunk_frame_id(robot: Humanoid, trunk_link: str | None) -> int:
     """The frame of ``trunk_link``, or of the link where the arms and the head branch off the upper body."""

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
+import proxsuite
 import pytest
 from conftest import cached_robot, random_configuration
 
@@ -225,3 +226,73 @@ def test_feed_forward_shares_the_weight_by_where_the_com_is():
     assert leaning.left_wrench[2] > 2.0 * leaning.right_wrench[2] > 0.0
     # The ankles hold the sagittal moment of the standing posture's CoM offset, i.e. the torques are not zero.
     assert np.abs(standing.tau_Nm).max() > 1.0
+
+
+def test_closed_form_ticks_are_the_qp_optimum_and_the_limits_hold_when_proxqp_is_needed():
+    """Ticks solved in closed form (TALOS's grippers stand at their limit, so most of these hold a bound) give the
+    step ProxQP gives when it solves the same QP tightly; far targets, which the velocity limits cut short, still go
+    to ProxQP and keep the limits."""
+    robot = cached_robot("talos")
+    fast = WholeBodyIK(robot, dt_s=1e-3)
+    tight = WholeBodyIK(robot, dt_s=1e-3, eps_abs=1e-11, max_iterations=1000)
+    tight._closed_form_step = lambda *problem: None  # always ProxQP
+    lower0, upper0 = robot.sub_coms(robot.q_standing)
+    q, closed_form = robot.q_standing, 0
+    for tick in range(100):
+        sway = 0.02 * math.sin(2 * math.pi * tick * 1e-3) * np.array([1.0, 0.5, 0.0])
+        targets = (lower0 + 0.5 * sway, upper0 + sway)
+        result, reference = fast.solve(q, *targets), tight.solve(q, *targets)
+        assert result.status is reference.status is IKStatus.SOLVED
+        closed_form += result.iterations == 0
+        assert np.abs(result.q_ref - reference.q_ref).max() <= 1e-9
+        q = result.q_ref
+    assert closed_form >= 90
+    # Far targets: the velocity limits bind, ProxQP iterates, and the step stays inside them.
+    result = fast.solve(q, lower0 + [0.05, 0, 0], upper0 + [0.1, 0, 0])
+    assert result.status is IKStatus.SOLVED and result.iterations > 0
+    assert np.all(np.abs(result.v_ref[6:]) <= robot.model.velocityLimit[6:] + 1e-12)
+
+
+
+def test_the_closed_form_step_is_the_optimum_of_random_box_qps_or_declines():
+    """On random QPs of the IK's shape, many with bounds at zero (joints at a limit): whenever the closed form
+    answers, with or without holding joints at bounds, it is the tightly solved optimum; otherwise it declines."""
+    ik = WholeBodyIK(cached_robot("g1"))
+    n = ik.free_v_indices.size
+    rng = np.random.default_rng(3)
+    answered = held = 0
+    for _ in range(300):
+        tasks = 10.0 * rng.normal(size=(9, n))
+        hessian, gradient = tasks.T @ tasks + np.eye(n), rng.choice([0.1, 1.0, 10.0]) * rng.normal(size=n)
+        equality, target = rng.normal(size=(6, n)), 0.1 * rng.normal(size=6)
+        low, high = -rng.uniform(0.0, 3.0, n), rng.uniform(0.0, 3.0, n)
+        low[rng.random(n) < 0.2], high[rng.random(n) < 0.2] = 0.0, 0.0
+        step = ik._closed_form_step(hessian, gradient, equality, target, low, high)
+        if step is None:
+            continue
+        qp = proxsuite.proxqp.dense.QP(n, 6, 0, True)
+        qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.max_iter = 1e-12, 0.0, 100000
+        qp.init(hessian, gradient, equality, target, None, None, None, low, high)
+        qp.solve()
+        assert np.abs(step - qp.results.x).max() <= 1e-9
+        answered += 1
+        held += np.any((step == low) | (step == high))
+    assert answered >= 10 and held >= 5
+
+def test_accelerations_and_feedforward_share_kinematics_only_at_the_same_configuration():
+    robot = cached_robot("talos")
+    model = robot.model
+    ik = WholeBodyIK(robot)
+    rng = np.random.default_rng(7)
+    q = random_configuration(robot, rng, spread=0.2)
+    v = rng.normal(0.0, 0.5, model.nv)
+    lower, upper = rng.normal(0.0, 0.5, 3), rng.normal(0.0, 0.5, 3)
+    accelerations = ik.accelerations(q, v, lower, upper)
+    shared = ik.feedforward(q, v, accelerations)
+    fresh = WholeBodyIK(robot).feedforward(q.copy(), v, accelerations)
+    assert np.array_equal(shared.tau_Nm, fresh.tau_Nm) and shared.left_share == fresh.left_share
+    # The same array changed in place is a new configuration.
+    q[7:] += 0.05
+    moved, fresh = ik.feedforward(q, v, accelerations), WholeBodyIK(robot).feedforward(q.copy(), v, accelerations)
+    assert np.array_equal(moved.tau_Nm, fresh.tau_Nm)
+    assert np.array_equal(ik.accelerations(q, v, lower, upper), WholeBodyIK(robot).accelerations(q, v, lower, upper))
