@@ -117,6 +117,43 @@ def mass_accelerations(p: PendulumParameters, q, dq, ddq, lib=math):
     return first, second
 
 
+def forces_and_reaction(p: PendulumParameters, q, dq, ddq) -> np.ndarray:
+    """The generalised forces ``M(q) q̈ + b(q, q̇)`` (rows 0-3: N m, N m, N, N) and the mass-acceleration part of
+    the ground reaction ``m1 p̈1 + m2 p̈2`` (rows 4-5: N, horizontal then vertical; the reaction is that minus
+    ``m g e_z``) at ``k`` states at once, given as (4, k) arrays: (6, k).
+
+    The same dynamics as :func:`mass_matrix_rows`, :func:`bias_terms` and :func:`mass_accelerations`
+    (tests/test_pendulum.py checks them against those), in few array operations: the MPC evaluates them along
+    its horizon every tick, where those generic forms cost ~50 µs of NumPy's per-operation overhead.
+
+    Plane vectors ``(x, z)`` are complex numbers ``z + i x``, so that rod i's direction ``u_i = (sin θi, cos θi)``
+    is ``e^{iθi}``, its normal ``n_i = (cos θi, -sin θi)`` is ``i e^{iθi}``, and a vector's components along
+    ``(u_i, n_i)`` are the real and imaginary parts of it times ``e^{-iθi}``. A point at distance ``r`` along rod
+    i from the rod's base accelerates relative to the base by ``(r̈ + 2 i ṙ θ̇ + r (i θ̈ - θ̇²)) e^{iθi}``; the
+    generalised forces are the Jacobians' projections of ``F_k = m_k (p̈_k + g e_z)`` plus the rods' rotational
+    inertia.
+    """
+    m1, m2, l1, g = p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2
+    directions = np.exp(1j * q[:2])  # e^{iθ1}, e^{iθ2}
+    spin = dq[:2]
+    turning = 1j * ddq[:2] - spin * spin  # i θ̈ - θ̇² of rods 1 and 2
+    # Each mass's acceleration relative to its rod's base (ankle, hip), in world coordinates.
+    relative = (ddq[2:] + q[2:] * turning + 2j * dq[2:] * spin) * directions
+    mass1 = relative[0]
+    mass2 = l1 * turning[0] * directions[0] + relative[1]  # the hip's acceleration, plus the relative one
+    reaction = m1 * mass1 + m2 * mass2
+    in_rod1 = m1 * (mass1 + g) * directions[0].conj()  # F1 along and normal to rod 1 (gravity: e_z = 1)
+    in_rods = m2 * (mass2 + g) * directions.conj()  # F2 along and normal to rods 1 and 2
+    result = np.empty((6,) + np.shape(mass1))
+    result[0] = q[2] * in_rod1.imag + l1 * in_rods[0].imag + p.inertia1_kgm2 * ddq[0]  # d1 n1·F1 + l1 n1·F2
+    result[1] = q[3] * in_rods[1].imag + p.inertia2_kgm2 * ddq[1]  # d2 n2·F2
+    result[2] = in_rod1.real  # u1·F1
+    result[3] = in_rods[1].real  # u2·F2
+    result[4] = reaction.imag
+    result[5] = reaction.real
+    return result
+
+
 class ReconfigurablePendulum:
     r"""Equations of motion of the planar reconfigurable double inverted pendulum.
 
@@ -201,6 +238,20 @@ class ReconfigurablePendulum:
         j1 = np.array([[d1 * n1[0], 0.0, u1[0], 0.0], [d1 * n1[1], 0.0, u1[1], 0.0]])
         j2 = np.array([[l1 * n1[0], d2 * n2[0], 0.0, u2[0]], [l1 * n1[1], d2 * n2[1], 0.0, u2[1]]])
         return j1, j2
+
+    def acceleration_coefficients(self, q) -> np.ndarray:
+        """The coefficients (6 x 4) on q̈ of :func:`forces_and_reaction` at ``q``: the mass matrix M(q) (rows 0-3)
+        and the mass-weighted Jacobians m1 J1 + m2 J2 (rows 4-5, see :meth:`jacobians`), in one array."""
+        p = self.params
+        q = np.asarray(q, dtype=float).tolist()  # Python floats: the scalar maths below is faster on them
+        theta1, theta2, d2 = q[0], q[1], q[3]
+        m1, m2 = p.m1_kg, p.m2_kg
+        sin1, cos1, sin2, cos2 = math.sin(theta1), math.cos(theta1), math.sin(theta2), math.cos(theta2)
+        lower_moment = m1 * q[2] + m2 * p.l1_m  # first moment of mass along rod 1 (kg m)
+        return np.array(mass_matrix_rows(p, q) + [
+            [lower_moment * cos1, m2 * d2 * cos2, m1 * sin1, m2 * sin2],
+            [-lower_moment * sin1, -m2 * d2 * sin2, m1 * cos1, m2 * cos2],
+        ])  # fmt: skip
 
     def com(self, q) -> np.ndarray:
         """Total CoM (horizontal, vertical; m) relative to the pivot."""

@@ -7,7 +7,7 @@ import pytest
 from conftest import cached_robot
 from rdip_pinocchio import build_model, forward_dynamics, mass_matrix_and_bias
 
-from dipmpc.pendulum import ACTUATION, PendulumParameters, ReconfigurablePendulum
+from dipmpc.pendulum import ACTUATION, PendulumParameters, ReconfigurablePendulum, forces_and_reaction
 
 TALOS_LIKE = PendulumParameters(48.7, 41.6, 0.64, 0.80, 4.6, 1.8, ankle_height_m=0.107)
 POINT_MASSES = PendulumParameters(18.2, 15.2, 0.62, 0.55)
@@ -44,6 +44,25 @@ def test_forward_dynamics_equals_aba_and_inverts():
         reference = forward_dynamics(model, q, dq, ACTUATION @ u + f_ext)
         assert np.abs(ddq - reference).max() <= 1e-9 * max(1.0, np.abs(reference).max())
         assert np.allclose(pendulum.inverse_dynamics(q, dq, ddq, f_ext), u, atol=1e-9)
+
+
+@pytest.mark.parametrize("params", [TALOS_LIKE, POINT_MASSES], ids=["inertias", "point-masses"])
+def test_batched_forces_and_reaction_equal_the_per_state_dynamics(params):
+    """forces_and_reaction (all of a horizon's nodes at once, for the MPC) gives M q̈ + b and m1 p̈1 + m2 p̈2 as the
+    per-state methods do, and acceleration_coefficients its coefficients on q̈."""
+    pendulum = ReconfigurablePendulum(params)
+    rng = np.random.default_rng(2)
+    states = [(*random_state(rng), rng.normal(0.0, 5.0, 4)) for _ in range(50)]
+    q, dq, ddq = (np.array(column).T for column in zip(*states))  # (4, 50) each
+    batched = forces_and_reaction(params, q, dq, ddq)
+    assert batched.shape == (6, 50)
+    for k, (qk, dqk, ddqk) in enumerate(states):
+        p1, p2 = pendulum.accelerations(qk, dqk, ddqk)
+        expected = np.r_[pendulum.mass_matrix(qk) @ ddqk + pendulum.bias(qk, dqk), params.m1_kg * p1 + params.m2_kg * p2]
+        assert np.abs(batched[:, k] - expected).max() <= 1e-12 * max(1.0, np.abs(expected).max())
+        j1, j2 = pendulum.jacobians(qk)
+        coefficients = np.vstack([pendulum.mass_matrix(qk), params.m1_kg * j1 + params.m2_kg * j2])
+        assert np.abs(pendulum.acceleration_coefficients(qk) - coefficients).max() <= 1e-12 * np.abs(coefficients).max()
 
 
 def rk4(pendulum, q, dq, dt, steps):
