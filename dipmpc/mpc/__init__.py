@@ -123,20 +123,17 @@ class PlanarPlan:
         return max(self.slack.values())
 
     def shifted_nodes(self, elapsed_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The plan's ``(q, q̇, q̈)`` at nodes ``1..N-1`` of a horizon starting ``elapsed_s`` later."""
-        problem = self._problem
-        dt = problem.dt_s
-        times = elapsed_s + dt * np.arange(1, problem.steps)
-        interval = np.minimum((times // dt).astype(int), problem.steps - 1)
-        into = (times - interval * dt)[:, None]
-        accelerations = self.ddq[interval]
-        q = self.q[interval] + self.dq[interval] * into + 0.5 * accelerations * into**2
-        return q, self.dq[interval] + accelerations * into, accelerations
+        """The plan's ``(q, q̇, q̈)`` at nodes ``1..N-1`` of a horizon starting ``elapsed_s`` later, (N-1, 4) each."""
+        q, dq, ddq = self._shifted_states(elapsed_s)
+        return q.T, dq.T, ddq.T
 
-    def predicted_corrections(self, pendulum, elapsed_s: float):
-        """Bound shifts for the next plan, along this plan moved on by ``elapsed_s`` (see
-        :meth:`CondensedProblem.predicted_corrections`)."""
-        return self._problem.predicted_corrections(pendulum, *self.shifted_nodes(elapsed_s))
+    def _shifted_states(self, elapsed_s: float) -> np.ndarray:
+        """:meth:`shifted_nodes` as one (3, 4, N-1) array, nodes in columns."""
+        problem = self._problem
+        plan = np.concatenate([self._x0, self._accelerations.ravel()])
+        states = (problem.shifted_node_map(elapsed_s) @ plan).reshape(3, 4, problem.steps - 1)
+        states[0] += self._nominal_q[:, None]
+        return states
 
 
 class PlanarMPC:
@@ -202,29 +199,30 @@ class PlanarMPC:
         if q.shape != (4,) or dq.shape != (4,):
             raise ValueError(f"q and dq must have shape (4,), got {q.shape} and {dq.shape}")
         x0 = np.concatenate([problem.projection @ (q - self.nominal_q), problem.projection @ dq])
-        zero_slack = {name: 0.0 for name in SLACKS}
-        if not np.all(np.isfinite(x0)):
-            return self._fallback(np.zeros_like(x0), PlanStatus.INVALID_STATE, zero_slack, start, 0)
+        if not np.isfinite(x0).all():
+            return self._fallback(np.zeros_like(x0), PlanStatus.INVALID_STATE, _zero_slack(), start, 0)
         gradient = problem.gradient_from_state @ x0 + problem.gradient_constant
         shift = problem.bounds_from_state @ x0
         force = float(external_force_n) if math.isfinite(external_force_n) else 0.0
-        if servo_acceleration is not None and not np.all(np.isfinite(servo_acceleration)):
+        if servo_acceleration is not None and not np.isfinite(servo_acceleration).all():
             servo_acceleration = None
-        rows, corrections = problem.current_corrections(
-            self.pendulum, q, dq, x0[: problem.n_free], force, servo_acceleration
-        )
-        shift[rows] += corrections
+        # The states at which the dynamics rows are evaluated exactly (see CondensedProblem.node_corrections):
+        # node 0 now, and the later nodes along the previous plan.
+        now = np.array([q, dq, np.zeros(4) if servo_acceleration is None else servo_acceleration])[:, :, None]
         if self._previous is not None and self.predict_along_previous_plan:
-            rows, corrections = self._previous.predicted_corrections(self.pendulum, self.replan_period_s)
-            shift[rows] += corrections
+            nodes = np.concatenate([now, self._previous._shifted_states(self.replan_period_s)], axis=2)
+        else:
+            nodes = now
+        rows, corrections = problem.node_corrections(self.pendulum, *nodes, force)
+        shift[rows] += corrections
         exact_rows, coefficients = problem.current_rows(self.pendulum, q)
         constraints = self._constraints
         constraints[exact_rows, : problem.n_free] = coefficients
         solution, iterations = self._backend.solve(
             gradient, constraints, problem.lower_constant - shift, problem.upper_constant - shift
         )
-        if solution is None or not np.all(np.isfinite(solution)):
-            return self._fallback(x0, PlanStatus.FAILED, zero_slack, start, iterations)
+        if solution is None or not np.isfinite(solution).all():
+            return self._fallback(x0, PlanStatus.FAILED, _zero_slack(), start, iterations)
         n_acc = problem.steps * problem.n_free
         slack = {name: max(0.0, float(solution[column])) for name, column in problem.slack_columns.items()}
         status = PlanStatus.SLACK if max(slack.values()) > SLACK_TOLERANCE else PlanStatus.OPTIMAL
@@ -269,7 +267,7 @@ class PlanarMPC:
         self.observer.applied(inputs)
         return inputs
 
-    # Evaluate the later intervals' constraints along the previous plan (see predicted_corrections).
+    # Evaluate the later intervals' constraints along the previous plan (see CondensedProblem.node_corrections).
     predict_along_previous_plan = True
 
     # Gains (1/s², 1/s) of the servo that holds the frozen coordinates: 10 Hz, critically damped.
@@ -416,6 +414,10 @@ class BalanceMPC:
                 q, dq = state[plane]
             plans[plane] = mpc.solve(q, dq)
         return Plan(plans)
+
+
+def _zero_slack() -> dict[str, float]:
+    return {name: 0.0 for name in SLACKS}
 
 
 def plane_strategies(strategy: str) -> dict[str, str]:

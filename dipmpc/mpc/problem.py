@@ -25,7 +25,7 @@ import numpy as np
 import scipy.linalg
 
 from ..limits import PlanarLimits
-from ..pendulum import ACTUATION_INVERSE, ReconfigurablePendulum, bias_terms, mass_accelerations, mass_matrix_rows
+from ..pendulum import ACTUATION, ACTUATION_INVERSE, ReconfigurablePendulum, forces_and_reaction
 
 STRATEGIES = ("ankle", "hip", "full")
 
@@ -96,98 +96,87 @@ class CondensedProblem:
     # Per node k of the horizon, its rows of the kinds that depend on the dynamics: (row, "cop", support bound)
     # or (row, "input", input index).
     node_rows: list[list[tuple[int, str, float]]] = field(default_factory=list)
+    # The same rows as arrays, for the per-tick corrections. Every node has the same kinds of rows in the same
+    # order, each a linear function of the node's "dynamics": the generalised forces M q̈ + b and the reaction's
+    # m1 p̈1 + m2 p̈2 (6, see pendulum.forces_and_reaction), whose linear model about standing at rest is
+    # dynamics_constant + dynamics_from_state δz + dynamics_from_acceleration a.
+    node_row_indices: np.ndarray = None  # (N x r) row of C of each node's r dynamics rows
+    row_from_dynamics: np.ndarray = None  # (r x 6)
+    dynamics_constant: np.ndarray = None  # (6,)
+    dynamics_from_state: np.ndarray = None  # (6 x n_free)
+    dynamics_from_acceleration: np.ndarray = None  # (6 x n_free)
+    # Maps from a plan's [x_0; a] to its states moved on by a given time (s), by time (see shifted_node_map).
+    _shifted_node_maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
-    @property
-    def node0_rows(self) -> list[tuple[int, str, float]]:
-        return self.node_rows[0]
-
-    def current_corrections(
-        self, pendulum: ReconfigurablePendulum, q, dq, deviation, external_force_n: float = 0.0, servo_acceleration=None
+    def node_corrections(
+        self, pendulum: ReconfigurablePendulum, q_nodes, dq_nodes, ddq_nodes, external_force_n: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Rows and bound shifts that make the first interval's constraints exact in the actual state.
+        """Rows and bound shifts that make the dynamics rows of nodes ``0..k-1`` exact at given states.
 
-        The rows are linearised about standing at rest; at the first node the actual state is known, so the
-        parts of the inverse dynamics and of the ground reaction that do not depend on the accelerations
-        (gravity at the actual lean, Coriolis and centrifugal terms, a horizontal force ``external_force_n``
-        known to act now at the CoM's height, and the accelerations ``servo_acceleration`` (4,) that a servo
-        holding the frozen coordinates adds to the plan's) are evaluated exactly and the difference to the
-        linear model moves the bounds. ``deviation`` is the free-coordinate deviation δz of the state.
+        ``*_nodes`` are (4, k) arrays of coordinates, rates and accelerations, one column per node. The rows are
+        linearised about standing at rest, and are wrong far from it (the trunk bent by 0.3 rad changes the
+        inertia and the gravity torques by tens of percent). At each node the exact inverse dynamics and ground
+        reaction are evaluated and the bounds moved by their difference to the linear model:
+
+        - node 0 is now, at the actual state: its rows' coefficients on the planned accelerations are evaluated
+          there too (:meth:`current_rows`), so its shifts are the parts that do not depend on the plan (gravity at
+          the actual lean, Coriolis and centrifugal terms, a horizontal force ``external_force_n`` (N) known to act
+          now at the CoM's height, and the accelerations (column 0 of ``ddq_nodes``) that a servo holding the
+          frozen coordinates adds to the plan's);
+        - nodes 1..k-1 follow a trajectory the next plan will stay close to (the previous plan, moved on by the
+          time since): the constraints become exact on that trajectory, a real-time iteration on their values.
         """
-        params = pendulum.params
-        servo = np.zeros(4) if servo_acceleration is None else servo_acceleration
-        generalised = pendulum.bias(q, dq) + pendulum.mass_matrix(q) @ servo
+        dynamics = forces_and_reaction(pendulum.params, q_nodes, dq_nodes, ddq_nodes)  # (6, k)
         if external_force_n:
-            generalised = generalised - pendulum.push_forces(q, external_force_n, pendulum.com(q)[1])
-        exact_inputs = ACTUATION_INVERSE @ generalised
-        input_error = exact_inputs - (self.input_constant + self.input_from_state @ deviation)
-        drift1, drift2 = pendulum.accelerations(q, dq, servo)
-        reaction_error = params.m1_kg * drift1 + params.m2_kg * drift2  # beyond m g, with no planned acceleration
-        reaction_error[0] -= external_force_n
-        indices = np.empty(len(self.node0_rows), dtype=int)
-        shifts = np.empty(len(self.node0_rows))
-        for i, (row, kind, value) in enumerate(self.node0_rows):
-            indices[i] = row
-            if kind == "cop":
-                shifts[i] = -input_error[0] - params.ankle_height_m * reaction_error[0] - value * reaction_error[1]
-            else:
-                shifts[i] = input_error[int(value)]
-        return indices, shifts
+            q_now = q_nodes[:, 0]
+            dynamics[:4, 0] -= pendulum.push_forces(q_now, external_force_n, pendulum.com(q_now)[1])
+            dynamics[4, 0] -= external_force_n
+        deviation = self.projection @ (q_nodes - self.nominal_q[:, None])  # (n_free, k)
+        # The linear model's acceleration terms; none at node 0, whose coefficients are exact (current_rows).
+        accelerations = self.projection @ ddq_nodes
+        accelerations[:, 0] = 0.0
+        linear = (self.dynamics_constant[:, None] + self.dynamics_from_state @ deviation
+                  + self.dynamics_from_acceleration @ accelerations)  # fmt: skip
+        shifts = self.row_from_dynamics @ (dynamics - linear)  # (r, k)
+        # Node-major, as node_row_indices.
+        return self.node_row_indices[: shifts.shape[1]].ravel(), shifts.T.ravel()
 
-    def predicted_corrections(
-        self, pendulum: ReconfigurablePendulum, q_nodes: np.ndarray, dq_nodes: np.ndarray, ddq_nodes: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Bound shifts that make the rows of nodes 1..N-1 exact along a predicted trajectory.
+    def shifted_node_map(self, elapsed_s: float) -> np.ndarray:
+        """The linear map (3 * 4 * (N-1) x (2 n_free + N n_free)) from a plan's ``[x_0; a]`` to its
+        ``(q - q*, q̇, q̈)`` at nodes ``1..N-1`` of a horizon starting ``elapsed_s`` (s) later, as (3, 4, N-1).
 
-        The linearised rows are wrong far from standing (the trunk bent by 0.3 rad changes the inertia and the
-        gravity torques by tens of percent). Evaluating, at each node, the exact inverse dynamics and ground
-        reaction along a trajectory the next plan will stay close to (the previous plan, moved on by the time
-        since) and moving the bounds by their difference to the linear model makes the constraints exact on
-        that trajectory, a real-time iteration on the constraints' values. ``*_nodes`` are (N-1, 4) arrays of
-        the coordinates, rates and accelerations at nodes 1..N-1.
+        It depends only on the horizon and ``elapsed_s`` (the replanning period), so it is built once per
+        ``elapsed_s``: the plan moved on is then one matrix-vector product per tick.
         """
-        params = pendulum.params
-        q, dq, ddq = q_nodes.T, dq_nodes.T, ddq_nodes.T
-        mass = mass_matrix_rows(params, q, np)
-        bias = bias_terms(params, q, dq, np)
-        generalised = [sum(mass[i][j] * ddq[j] for j in range(4)) + bias[i] for i in range(4)]
-        exact_inputs = ACTUATION_INVERSE @ np.array(generalised)  # (4, nodes)
-        deviation = (q_nodes - self.nominal_q) @ self.projection.T  # (nodes, n_free)
-        accelerations = ddq_nodes @ self.projection.T
-        linear_inputs = (self.input_constant[:, None] + self.input_from_state @ deviation.T
-                         + self.input_from_acceleration @ accelerations.T)  # fmt: skip
-        input_error = exact_inputs - linear_inputs
-        first, second = mass_accelerations(params, q, dq, ddq, np)
-        linear_reaction = self.reaction_from_acceleration @ accelerations.T
-        reaction_error = [params.m1_kg * first[i] + params.m2_kg * second[i] - linear_reaction[i] for i in (0, 1)]
-        indices, shifts = [], []
-        for node, rows in enumerate(self.node_rows[1:]):
-            for row, kind, value in rows:
-                indices.append(row)
-                if kind == "cop":
-                    shifts.append(-input_error[0, node] - params.ankle_height_m * reaction_error[0][node]
-                                  - value * reaction_error[1][node])  # fmt: skip
-                else:
-                    shifts.append(input_error[int(value), node])
-        return np.array(indices, dtype=int), np.array(shifts)
+        key = float(elapsed_s)
+        found = self._shifted_node_maps.get(key)
+        if found is not None:
+            return found
+        steps, n, dt = self.steps, self.n_free, self.dt_s
+        n_inputs = steps * n
+        times = elapsed_s + dt * np.arange(1, steps)
+        interval = np.minimum((times // dt).astype(int), steps - 1)
+        into = (times - interval * dt)[:, None, None]
+        # [x_0; x_1; ...; x_N] and a_0..a_{N-1} as maps of [x_0; a].
+        states = np.vstack([np.eye(2 * n, 2 * n + n_inputs), np.hstack([self.phi, self.psi])]).reshape(
+            steps + 1, 2 * n, 2 * n + n_inputs)  # fmt: skip
+        inputs = np.hstack([np.zeros((n_inputs, 2 * n)), np.eye(n_inputs)]).reshape(steps, n, 2 * n + n_inputs)
+        z, rate, acceleration = states[interval, :n], states[interval, n:], inputs[interval]  # (N-1, n, columns)
+        free = np.stack([z + rate * into + 0.5 * acceleration * into**2, rate + acceleration * into, acceleration])
+        # Free coordinates to the four: (3, N-1, 4, columns), then coordinate-major.
+        full = np.einsum("ij,skjc->sikc", self.selection, free)
+        found = np.ascontiguousarray(full).reshape(3 * 4 * (steps - 1), -1)
+        self._shifted_node_maps[key] = found
+        return found
 
     def current_rows(self, pendulum: ReconfigurablePendulum, q) -> tuple[np.ndarray, np.ndarray]:
         """The first interval's rows of C evaluated with the inertia and Jacobians at ``q`` instead of standing.
 
         Returns the row indices and their coefficients on the first interval's accelerations (rows x n_free):
-        together with :meth:`current_corrections` they make the first interval's constraints exact.
+        together with :meth:`node_corrections` they make the first interval's constraints exact.
         """
-        params = pendulum.params
-        selection = self.selection
-        input_rows = ACTUATION_INVERSE @ pendulum.mass_matrix(q) @ selection
-        j1, j2 = pendulum.jacobians(q)
-        reaction = (params.m1_kg * j1 + params.m2_kg * j2) @ selection
-        moment = -input_rows[0] - params.ankle_height_m * reaction[0]
-        indices = np.empty(len(self.node0_rows), dtype=int)
-        coefficients = np.empty((len(self.node0_rows), selection.shape[1]))
-        for i, (row, kind, value) in enumerate(self.node0_rows):
-            indices[i] = row
-            coefficients[i] = moment - value * reaction[1] if kind == "cop" else input_rows[int(value)]
-        return indices, coefficients
+        # The rows are linear in the dynamics, whose coefficients on q̈ are M(q) and m1 J1 + m2 J2.
+        return self.node_row_indices[0], self.row_from_dynamics @ pendulum.acceleration_coefficients(q) @ self.selection
 
     @property
     def n_variables(self) -> int:
@@ -320,7 +309,7 @@ def build_problem(
             node_rows[k].append((len(blocks), *kind))
             if k == 0:
                 # The interval that starts now is physical: beyond the support the foot tips now, so its CoP
-                # gives only as a last resort (and it is evaluated at the actual state, see current_corrections).
+                # gives only as a last resort (and it is evaluated at the actual state, see node_corrections).
                 slack = "cop_now_m" if slack == "cop_m" else slack
             add(on_x @ x_from_a + on_a @ select_a, on_x @ x_from_x0, low, high, slack, scale)
     for k in range(steps):
@@ -334,6 +323,10 @@ def build_problem(
 
     constraints = np.array(blocks)
     bounds_from_state = np.array(from_state)
+    # The rows' linear model in terms of the dynamics (generalised forces S u, and the reaction beyond m g).
+    dynamics_constant = np.concatenate([ACTUATION @ input_constant, np.zeros(2)])
+    dynamics_from_state = np.vstack([ACTUATION @ input_from_state, np.zeros((2, n))])
+    dynamics_from_acceleration = np.vstack([ACTUATION @ input_from_acceleration, reaction_from_acceleration])
 
     # Cost: stage weights on q-deviations and rates, LQR value of the double integrator at the end.
     deviation = np.zeros((4, 4))
@@ -367,8 +360,28 @@ def build_problem(
         input_from_state=input_from_state, input_from_acceleration=input_from_acceleration,
         cop_from_state=cop_from_state, cop_from_acceleration=cop_from_acceleration, cop_constant=cop_constant,
         reaction_from_acceleration=reaction_from_acceleration,
-        node_rows=node_rows,
+        node_rows=node_rows, node_row_indices=np.array([[row for row, *_ in rows] for rows in node_rows], dtype=int),
+        row_from_dynamics=_row_from_dynamics(row_kinds, params.ankle_height_m),
+        dynamics_constant=dynamics_constant, dynamics_from_state=dynamics_from_state,
+        dynamics_from_acceleration=dynamics_from_acceleration,
     )  # fmt: skip
+
+
+def _row_from_dynamics(row_kinds: list[tuple[str, float]], ankle_height_m: float) -> np.ndarray:
+    """Each dynamics row's value as a linear function (r x 6) of a node's dynamics (generalised forces S u, and
+    the reaction beyond m g; see CondensedProblem).
+
+    An ``("input", i)`` row bounds input ``i`` (``u = S⁻¹ (S u)``); a ``("cop", p)`` row bounds
+    ``-τ1 - h R_h - p R_z``, the ankle's moment balance with the CoP at ``p``, h the ankle's height (m).
+    """
+    rows = np.zeros((len(row_kinds), 6))
+    for i, (kind, value) in enumerate(row_kinds):
+        if kind == "cop":
+            rows[i, :4] = -ACTUATION_INVERSE[0]
+            rows[i, 4:] = (-ankle_height_m, -value)
+        else:
+            rows[i, :4] = ACTUATION_INVERSE[int(value)]
+    return rows
 
 
 def _condense(a_step: np.ndarray, b_step: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
