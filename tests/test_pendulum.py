@@ -58,11 +58,13 @@ def test_batched_forces_and_reaction_equal_the_per_state_dynamics(params):
     assert batched.shape == (6, 50)
     for k, (qk, dqk, ddqk) in enumerate(states):
         p1, p2 = pendulum.accelerations(qk, dqk, ddqk)
-        expected = np.r_[pendulum.mass_matrix(qk) @ ddqk + pendulum.bias(qk, dqk), params.m1_kg * p1 + params.m2_kg * p2]
+        generalised = pendulum.mass_matrix(qk) @ ddqk + pendulum.bias(qk, dqk)
+        expected = np.r_[generalised, params.m1_kg * p1 + params.m2_kg * p2]
         assert np.abs(batched[:, k] - expected).max() <= 1e-12 * max(1.0, np.abs(expected).max())
         j1, j2 = pendulum.jacobians(qk)
         coefficients = np.vstack([pendulum.mass_matrix(qk), params.m1_kg * j1 + params.m2_kg * j2])
-        assert np.abs(pendulum.acceleration_coefficients(qk) - coefficients).max() <= 1e-12 * np.abs(coefficients).max()
+        difference = pendulum.acceleration_coefficients(qk) - coefficients
+        assert np.abs(difference).max() <= 1e-12 * np.abs(coefficients).max()
 
 
 def rk4(pendulum, q, dq, dt, steps):

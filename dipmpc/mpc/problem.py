@@ -176,7 +176,8 @@ class CondensedProblem:
         together with :meth:`node_corrections` they make the first interval's constraints exact.
         """
         # The rows are linear in the dynamics, whose coefficients on q̈ are M(q) and m1 J1 + m2 J2.
-        return self.node_row_indices[0], self.row_from_dynamics @ pendulum.acceleration_coefficients(q) @ self.selection
+        coefficients = self.row_from_dynamics @ pendulum.acceleration_coefficients(q) @ self.selection
+        return self.node_row_indices[0], coefficients
 
     @property
     def n_variables(self) -> int:
