@@ -14,7 +14,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from .humanoid import Humanoid
 from .ik import WholeBodyIK
@@ -75,25 +74,10 @@ class Command:
     compute_time_s: float = 0.0
 
 
-# Damping (m², rad²) of the least-squares leg inversion of the foot hold.
-_FOOT_HOLD_DAMPING = 1e-8
-
-
-@dataclass(frozen=True)
-class _Leg:
-    """The joints between the base and a sole: their configuration and velocity indices in Pinocchio's vectors."""
-
-    sole_frame_id: int
-    q_indices: np.ndarray
-    v_indices: np.ndarray
-
-    @classmethod
-    def of(cls, robot: Humanoid, sole_frame_id: int) -> "_Leg":
-        model = robot.model
-        # model.supports: the joints from the root to a joint; 0 is the universe, 1 the floating base.
-        joints = [j for j in model.supports[model.frames[sole_frame_id].parentJoint] if j > 1]
-        return cls(sole_frame_id, np.array([model.joints[j].idx_q for j in joints]),
-                   np.array([model.joints[j].idx_v for j in joints]))  # fmt: skip
+def _finite(*vectors: np.ndarray) -> bool:
+    """Whether every entry is finite: a sum of squares is NaN or infinite when any entry is (or when the numbers
+    are absurd, beyond 1e150, which a robot loop must not command either). ~1 µs against ~5 for ``np.isfinite``."""
+    return all(math.isfinite(float(vector @ vector)) for vector in vectors)
 
 
 @dataclass
@@ -168,8 +152,6 @@ class BalanceController:
                        **(mpc_options or {})}  # fmt: skip
         self.mpc = None if strategy == "pd" else BalanceMPC.for_robot(robot, strategy, **mpc_options)
         self._standing_tau = self.ik.feedforward(robot.q_standing).tau_Nm.copy()
-        self._legs = [_Leg.of(robot, frame_id) for frame_id in robot.sole_frame_ids]
-        self._kinematics = model.createData()
         self.reset()
 
     def reset(self, q: np.ndarray | None = None) -> None:
@@ -178,9 +160,6 @@ class BalanceController:
         q = robot.q_standing.copy() if q is None else np.array(q, dtype=float)
         self.ik.reset(robot.q_standing)
         self._configuration_ref = q.copy()
-        # The IK keeps the feet where they are in the configuration it starts from: that is where they belong.
-        pin.framesForwardKinematics(robot.model, self._kinematics, robot.q_standing)
-        self._foot_anchors = [self._kinematics.oMf[leg.sole_frame_id].copy() for leg in self._legs]
         self._plan: Plan | None = None
         self._plan_state: PendulumState | None = None
         self._planned_by_tick: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -199,7 +178,7 @@ class BalanceController:
         if q.shape != (model.nq,) or v.shape != (model.nv,):
             raise ValueError(f"q and v must have shapes ({model.nq},) and ({model.nv},), got {q.shape} and {v.shape}")
         self._tick += 1
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        if not _finite(q, v):
             return self._holding("the measured state is not finite", start)
         if self.strategy == "pd":
             return Command(self._hold.q_ref, self._hold.v_ref, self._hold.tau_ff,
@@ -233,7 +212,7 @@ class BalanceController:
         lower = reference_lower + (planned[1][0] - planned[0][0]) + gain * (planned[0][0] - state.lower_com_m)
         upper = reference_upper + (planned[1][1] - planned[0][1]) + gain * (planned[0][1] - state.upper_com_m)
         result = self.ik.solve(self._configuration_ref, lower, upper)
-        if not (np.all(np.isfinite(result.q_ref)) and np.all(np.isfinite(result.v_ref))):
+        if not _finite(result.q_ref, result.v_ref):
             return self._holding("the whole-body IK returned a non-finite reference", start, state=state)
         self._configuration_ref = result.q_ref
         # Feed-forward of the planned motion: the joint accelerations that give the sub-CoMs the plan's
@@ -247,11 +226,11 @@ class BalanceController:
         )  # fmt: skip
         feedforward = self.ik.feedforward(q, v, joint_accelerations)
         tau = feedforward.tau_Nm
-        if not np.all(np.isfinite(tau)):
+        if not _finite(tau):
             return self._holding("the feed-forward torques are not finite", start, state=state)
         joint_q_ref, joint_v_ref = result.q_ref[7:].copy(), result.v_ref[6:].copy()
         self._hold_unloaded_feet(q, v, joint_q_ref, joint_v_ref, feedforward.left_share)
-        if not (np.all(np.isfinite(joint_q_ref)) and np.all(np.isfinite(joint_v_ref))):
+        if not _finite(joint_q_ref, joint_v_ref):
             return self._holding("the foot-holding references are not finite", start, state=state)
         self._hold = _Hold(joint_q_ref, joint_v_ref, tau.copy(), result.q_ref.copy())
         mode = ControllerMode.BALANCING
@@ -287,25 +266,14 @@ class BalanceController:
         if self.foot_hold_share <= 0.0:
             return
         holds = [1.0 - min(share / self.foot_hold_share, 1.0) for share in (left_share, 1.0 - left_share)]
-        if max(holds) <= 0.0:
-            return
-        model, data = self.robot.model, self._kinematics
-        pin.computeJointJacobians(model, data, q)
-        for leg, anchor, hold in zip(self._legs, self._foot_anchors, holds):
-            if hold <= 0.0:
-                continue
-            placement = pin.updateFramePlacement(model, data, leg.sole_frame_id)
-            jacobian = pin.getFrameJacobian(model, data, leg.sole_frame_id, pin.LOCAL)
-            leg_jacobian = jacobian[:, leg.v_indices]
-            foot_error = pin.log6(placement.actInv(anchor)).vector  # in the foot's frame, as the Jacobian
-            others = v.copy()
-            others[leg.v_indices] = 0.0
-            # Damped least squares: exact for a six-joint leg away from singularity, bounded near a straight knee.
-            gram = leg_jacobian @ leg_jacobian.T + _FOOT_HOLD_DAMPING * np.eye(6)
-            steps = leg_jacobian.T @ np.linalg.solve(gram, np.column_stack([foot_error, -(jacobian @ others)]))
-            positions, velocities = leg.q_indices - 7, leg.v_indices - 6
-            joint_q_ref[positions] += hold * (q[leg.q_indices] + steps[:, 0] - joint_q_ref[positions])
-            joint_v_ref[velocities] += hold * (steps[:, 1] - joint_v_ref[velocities])
+        for foot, hold in enumerate(holds):
+            # Below 5 % the blend moves the references by little: spare a robot standing slightly off-centre the
+            # leg solves.
+            if hold > 0.05:
+                held = self.ik.foot_hold(q, v, foot)
+                positions, velocities = held.position_indices, held.velocity_indices
+                joint_q_ref[positions] += hold * (held.positions - joint_q_ref[positions])
+                joint_v_ref[velocities] += hold * (held.velocities - joint_v_ref[velocities])
 
     def _planned_sub_coms(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper CoMs (m) the current plan puts ``ticks`` ticks after it was made.

@@ -143,6 +143,23 @@ class IKResult:
 
 
 @dataclass(frozen=True, slots=True)
+class FootHold:
+    """The references of one leg's joints that hold its foot (:meth:`WholeBodyIK.foot_hold`).
+
+    Attributes:
+        position_indices: The joints' entries in the actuated joint positions (``q[7:]``, a command's ``q_ref``).
+        velocity_indices: Their entries in the actuated joint velocities (``v[6:]``, a command's ``v_ref``).
+        positions: Position references (rad or m).
+        velocities: Velocity references (rad/s or m/s).
+    """
+
+    position_indices: np.ndarray
+    velocity_indices: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
 class FeedForward:
     """Joint torques that hold the robot's weight (and velocity-product forces) with both feet on the ground.
 
@@ -280,6 +297,7 @@ class WholeBodyIK:
         self._acceleration_targets = np.zeros(9)
         self._kkt, self._kkt_right = np.zeros((6 + n + 12, 6 + n + 12)), np.zeros(6 + n + 12)
         self._kinematics = _Kinematics(self)
+        self._legs = tuple(_leg_columns(robot, frame_id) for frame_id in robot.sole_frame_ids)
 
         self._eps_abs, self._max_iterations = eps_abs, max_iterations
         self.reset()
@@ -540,6 +558,39 @@ class WholeBodyIK:
 
     # --- feed-forward torques ------------------------------------------------------------------------------------
 
+    # --- holding a foot ------------------------------------------------------------------------------------------
+
+    def foot_hold(self, q: np.ndarray, v: np.ndarray, foot: int) -> FootHold:
+        """Joint references of one leg that keep its sole at its reference placement, given the rest of the body.
+
+        With the base and the other joints where ``q, v`` (measured) have them, the leg's joints are moved by one
+        Newton step of the sole's placement error and given the velocities that keep the sole still: what a
+        joint impedance needs to pin a foot that carries too little weight to hold by friction.
+
+        Args:
+            q: Configuration (nq).
+            v: Velocity (nv).
+            foot: 0 for the left sole, 1 for the right (the order of ``robot.sole_frame_ids``).
+
+        Returns:
+            A :class:`FootHold`: the leg's joints and their references.
+        """
+        q = self._check_configuration(q)
+        kinematics = self._kinematics.at(q)
+        frame_id, reference = self.robot.sole_frame_ids[foot], self.sole_references[foot]
+        placement = kinematics.data.oMf[frame_id]
+        rotation = placement.rotation
+        # Placement error and Jacobian in world-aligned axes at the sole, as the kinematics keep them.
+        error = np.concatenate([reference.translation - placement.translation,
+                                rotation @ pin.log3(rotation.T @ reference.rotation)])  # fmt: skip
+        jacobian = kinematics.soles[6 * foot : 6 * foot + 6]
+        columns, positions = self._legs[foot]
+        leg = jacobian[:, columns]
+        moving = jacobian @ v - leg @ v[columns]  # the sole's velocity from everything but the leg
+        # Damped least squares: exact for a six-joint leg away from singularity, bounded near a straight knee.
+        steps = leg.T @ np.linalg.solve(leg @ leg.T + _FOOT_HOLD_DAMPING, np.column_stack([error, -moving]))
+        return FootHold(positions - 7, columns - 6, q[positions] + steps[:, 0], steps[:, 1])
+
     def feedforward(self, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> FeedForward:
         r"""Joint torques and contact wrenches that produce the acceleration ``a`` (zero by default) at ``(q, v)``.
 
@@ -714,6 +765,7 @@ class _Kinematics:
     keeps copies, not views into a Pinocchio data that other computations overwrite.
 
     Attributes, world frame unless said otherwise:
+        data: The Pinocchio data of the pass (joint and sole placements, joint Jacobians at ``q``).
         tasks: Rows of the acceleration tasks (9 x nv): lower-CoM and upper-CoM Jacobians (m per unit of v), then
             the trunk's angular Jacobian (rad, trunk frame).
         soles: Left then right sole Jacobians, world-aligned axes at the sole (12 x nv).
@@ -727,7 +779,7 @@ class _Kinematics:
 
     def __init__(self, ik: "WholeBodyIK"):
         model, robot = ik._model, ik.robot
-        self._model, self._data, self._robot = model, model.createData(), robot
+        self._model, self.data, self._robot = model, model.createData(), robot
         self._lower_from_com, self._lower_from_upper = ik._lower_from_com, ik._lower_from_upper
         self._trunk_frame_id = ik.trunk_frame_id
         self._key: bytes | None = None
@@ -747,7 +799,7 @@ class _Kinematics:
         key = q.tobytes()
         if key == self._key:
             return self
-        model, data, robot = self._model, self._data, self._robot
+        model, data, robot = self._model, self.data, self._robot
         waist = robot.waist_joint_id
         # One pass: joint placements and Jacobians, and the subtree CoMs (world frame) with their Jacobians.
         com_jacobian = pin.jacobianCenterOfMass(model, data, q, True)
@@ -770,6 +822,25 @@ class _Kinematics:
         self.posture_difference[:] = pin.difference(model, q, robot.q_standing)[6:]
         self._key = key
         return self
+
+# Damping (m², rad²) of the least-squares leg inversion of foot_hold.
+_FOOT_HOLD_DAMPING = 1e-8 * np.eye(6)
+
+
+def _leg_columns(robot: Humanoid, sole_frame_id: int) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity indices (into v) and configuration indices (into q) of the joints between the floating base and a
+    sole, which must be revolute or prismatic."""
+    model = robot.model
+    # model.supports: the joints from the root to a joint; 0 is the universe, 1 the floating base.
+    joints = [j for j in model.supports[model.frames[sole_frame_id].parentJoint] if j > 1]
+    for j in joints:
+        if model.joints[j].nq != 1 or model.joints[j].nv != 1:
+            raise ConfigurationError(
+                f"{robot.name}: leg joint {model.names[j]!r} is not revolute or prismatic "
+                f"({model.joints[j].shortname()}); make it a revolute joint with limits in the URDF"
+            )
+    return np.array([model.joints[j].idx_v for j in joints]), np.array([model.joints[j].idx_q for j in joints])
+
 
 def _trunk_frame_id(robot: Humanoid, trunk_link: str | None) -> int:
     """The frame of ``trunk_link``, or of the link where the arms and the head branch off the upper body."""

@@ -606,3 +606,15 @@ def test_qpsolvers_back_ends_plan_the_same_first_accelerations_as_proxsuite(robo
         if difference > allowed:
             problems.append(f"{name}: first accelerations differ by {difference:.2e} (allowed {allowed:.2e})")
     assert not problems, "; ".join(problems)
+
+
+def test_a_stalled_warm_start_is_solved_again_from_nothing():
+    # g1 pushed sideways with 0.9 x its ankle bound under full: when the push stops, the warm start from the
+    # pushed plan stalls ProxQP beyond its iteration cap (measured: 3539 iterations, against 58 from nothing), and
+    # holding the previous plan's accelerations then tips the foot over at once.
+    c = case("g1", "left")
+    mpc = c.mpc("full")
+    run, ticks = run_closed_loop(c, mpc, 0.9, duration_s=0.5)
+    assert not any(tick.plan.status == PlanStatus.FAILED for tick in ticks)
+    assert run.survived, run.reason
+    assert max(tick.plan.iterations for tick in ticks) > mpc._backend.qp.settings.max_iter  # the retry happened

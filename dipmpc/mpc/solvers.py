@@ -41,6 +41,7 @@ class ProxsuiteBackend:
             if warm_start
             else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
         )
+        self.warm_start = warm_start
         self._initialised = False
 
     def solve(self, gradient: np.ndarray, constraints: np.ndarray, lower: np.ndarray, upper: np.ndarray):
@@ -54,7 +55,25 @@ class ProxsuiteBackend:
         self.qp.solve()
         info = self.qp.results.info
         solved = info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
-        return (self.qp.results.x.copy() if solved else None), int(info.iter)
+        iterations = int(info.iter)
+        if not solved and self.warm_start:
+            # A warm start from a plan whose active set the state has left (a push that just stopped) can stall
+            # ProxQP for thousands of iterations where a start from nothing takes tens (measured: 3539 against
+            # 58): start this tick over, cold.
+            self._start_cold(gradient, constraints, lower, upper)
+            info = self.qp.results.info
+            solved = info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
+            iterations += int(info.iter)
+        return (self.qp.results.x.copy() if solved else None), iterations
+
+    def _start_cold(self, gradient, constraints, lower, upper) -> None:
+        problem, settings = self.problem, self.qp.settings
+        warm = settings.initial_guess
+        settings.initial_guess = self._proxqp.InitialGuess.NO_INITIAL_GUESS
+        self.qp.init(problem.hessian, gradient, None, None, constraints, lower, upper,
+                     problem.variable_lower, problem.variable_upper)  # fmt: skip
+        self.qp.solve()
+        settings.initial_guess = warm
 
 
 class QpsolversBackend:
