@@ -588,7 +588,10 @@ class WholeBodyIK:
         leg = jacobian[:, columns]
         moving = jacobian @ v - leg @ v[columns]  # the sole's velocity from everything but the leg
         # Damped least squares: exact for a six-joint leg away from singularity, bounded near a straight knee.
-        steps = leg.T @ np.linalg.solve(leg @ leg.T + _FOOT_HOLD_DAMPING, np.column_stack([error, -moving]))
+        right_sides = np.empty((6, 2))
+        right_sides[:, 0], right_sides[:, 1] = error, -moving
+        _, _, solution, info = _lu_solve(leg @ leg.T + _FOOT_HOLD_DAMPING, right_sides)
+        steps = leg.T @ solution if info == 0 else np.zeros((columns.size, 2))  # singular: hold the leg as it is
         return FootHold(positions - 7, columns - 6, q[positions] + steps[:, 0], steps[:, 1])
 
     def feedforward(self, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> FeedForward:
