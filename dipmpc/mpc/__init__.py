@@ -115,7 +115,12 @@ class PlanarPlan:
     def reference(self, after_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Planned ``(q, q̇)`` ``after_s`` seconds from now (within the first interval: constant acceleration)."""
         after_s = min(max(after_s, 0.0), self.dt_s)
-        q0, dq0, a0 = self.q[0], self.dq[0], self.first_acceleration
+        # From the plan's initial state alone: the robot loop asks for this every tick, the whole trajectory
+        # (``q``, ``dq``) seldom.
+        problem = self._problem
+        n = problem.n_free
+        selection = problem.selection
+        q0, dq0, a0 = self._nominal_q + selection @ self._x0[:n], selection @ self._x0[n:], self.first_acceleration
         return q0 + dq0 * after_s + 0.5 * a0 * after_s**2, dq0 + a0 * after_s
 
     @property
