@@ -1,4 +1,5 @@
 import functools
+import signal
 import sys
 from pathlib import Path
 
@@ -35,3 +36,13 @@ def random_configuration(robot: dipmpc.Humanoid, rng: np.random.Generator, sprea
     rotation = pin.exp3(rng.uniform(-0.3, 0.3, 3)) @ pin.Quaternion(q[3:7]).toRotationMatrix()
     q[3:7] = pin.Quaternion(rotation).coeffs()
     return q
+
+
+def as_from_a_terminal() -> None:
+    """``preexec_fn`` for a command a test interrupts with SIGINT, as Ctrl-C would.
+
+    A shell starts background jobs (``cmd &``, ``nohup``) with SIGINT ignored, their children inherit that, and a
+    Python started so installs no KeyboardInterrupt handler: the command would never see the test's Ctrl-C. Start
+    it with SIGINT at its default, as a terminal would, however the tests themselves were started.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import cached_robot
+from conftest import as_from_a_terminal, cached_robot
 from test_viz import meshcat_server_pids
 
 from dipmpc.push import push_command
@@ -87,7 +87,7 @@ def test_cli_viz_ends_its_server_when_stopped(stop, wait_for, returncode, said):
     process = subprocess.Popen(
         [sys.executable, "-m", "dipmpc.cli", "push", "talos", "--impulse", "10", "--strategy", "pd", "--settle", "0.2",
          "--observe", "20" if stop == signal.SIGINT else "0.3", "--viz", "--viz-wait", "60"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_terminal,
     )  # fmt: skip
     try:
         lines = []

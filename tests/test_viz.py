@@ -14,7 +14,7 @@ import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import CONFIGURED_ROBOTS, cached_robot
+from conftest import CONFIGURED_ROBOTS, as_from_a_terminal, cached_robot
 
 from dipmpc.viz import (
     OVERLAY_COLORS,
@@ -421,7 +421,8 @@ def test_cli_viz_serves_for_the_given_time_and_leaves_no_server():
 def test_cli_viz_stops_on_ctrl_c_or_kill(stop):
     before = meshcat_server_pids()
     process = subprocess.Popen([sys.executable, "-m", "dipmpc.cli", "viz", "g1", "--sway", "4"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=as_from_a_terminal)  # fmt: skip
     try:
         lines = [process.stdout.readline() for _ in range(2)]
         assert "http://127.0.0.1:" in lines[0] and "Ctrl-C" in lines[1]
