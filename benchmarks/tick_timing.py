@@ -20,7 +20,6 @@ Targets (issue 6), talos: MPC-tick median <= 1 ms, mean tick <= 300 µs, control
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time

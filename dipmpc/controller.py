@@ -104,7 +104,7 @@ class BalanceController:
         mpc_options: Passed to :meth:`BalanceMPC.for_robot` (``horizon_s``, ``dt_s``, ``weights``, ...).
         ik_options: Passed to :class:`WholeBodyIK`.
         foot_hold_share: A foot carrying less than this share of the weight (0 to 0.5) gives its leg over, in
-            proportion, from balancing the body to holding the foot in place (:meth:`_hold_unloaded_feet`); 0
+            proportion, from balancing the body to holding the foot in place (:meth:`WholeBodyIK.foot_hold`); 0
             turns that off.
     """
 

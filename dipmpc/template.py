@@ -101,7 +101,7 @@ class TemplateSimulator:
         dq0=None,
     ) -> TemplateRun:
         """Simulate ``duration_s`` from ``(q0, dq0)`` (at rest by default); ``push`` defaults to none."""
-        pendulum, limits, dt = self.pendulum, self.limits, self.dt_s
+        pendulum, dt = self.pendulum, self.dt_s
         params = pendulum.params
         q = np.array(q0, dtype=float)
         dq = np.zeros(4) if dq0 is None else np.array(dq0, dtype=float)

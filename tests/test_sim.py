@@ -12,7 +12,7 @@ from conftest import CONFIGURED_ROBOTS, cached_robot, random_configuration
 from urdf_factory import humanoid_urdf
 
 import dipmpc
-from dipmpc.sim import ModelOptions, Simulation, build_mujoco_model
+from dipmpc.sim import Simulation, build_mujoco_model
 
 # The joint impedance of the posture hold: kp = KP_PER_EFFORT x the joint's effort limit (N m/rad per N m),
 # kd = KD_PER_KP_S x kp.

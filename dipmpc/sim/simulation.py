@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import ConfigurationError
 from ..humanoid import Humanoid
-from .model import ModelOptions, MujocoHumanoid, build_mujoco_model
+from .model import ModelOptions, build_mujoco_model
 
 # Falls and foot motion are checked every 10 ms: often enough for motions that take tenths of a second, and it
 # keeps their cost (a dozen µs) out of most steps.
