@@ -9,12 +9,15 @@ it holds its last safe command and says so in the status.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
 from .humanoid import Humanoid
 from .ik import WholeBodyIK
 from .mapping import PendulumState
@@ -58,7 +61,7 @@ class Command:
         v_ref: Joint velocities (nv - 6; rad/s or m/s).
         tau_ff: Feed-forward torques, gravity and contact (nv - 6; N m or N).
         status: What this tick did.
-        pendulum: The measured pendulum state (``None`` if it could not be computed).
+        pendulum: The measured pendulum state (``None`` if it could not be computed); see the property.
         plan: The current MPC plan (``None`` for ``pd`` or before the first plan).
         configuration_ref: The whole reference configuration (nq) the IK reached, base included.
         compute_time_s: Wall time of the tick.
@@ -68,10 +71,25 @@ class Command:
     v_ref: np.ndarray
     tau_ff: np.ndarray
     status: ControllerStatus
-    pendulum: PendulumState | None = None
+    # A PendulumState, or a function that computes it from the tick's measured state when first asked for.
+    measured_pendulum: PendulumState | Callable[[], PendulumState] | None = field(default=None, repr=False)
     plan: Plan | None = None
     configuration_ref: np.ndarray | None = None
     compute_time_s: float = 0.0
+
+    @property
+    def pendulum(self) -> PendulumState | None:
+        """The measured pendulum state of the tick (``None`` if it could not be computed).
+
+        The MPC needs it on the ticks it plans; on the others the controller does without, and it is computed
+        from the tick's measured ``q, v`` when first read (~30 µs), so that a loop that does not read it does not
+        pay for it.
+        """
+        state = self.measured_pendulum
+        if callable(state):
+            state = state()
+            object.__setattr__(self, "measured_pendulum", state)  # computed once: the command stays as it was
+        return state
 
 
 def _finite(*vectors: np.ndarray) -> bool:
@@ -161,8 +179,7 @@ class BalanceController:
         self.ik.reset(robot.q_standing)
         self._configuration_ref = q.copy()
         self._plan: Plan | None = None
-        self._plan_state: PendulumState | None = None
-        self._planned_by_tick: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._planned: tuple[np.ndarray, ...] = ()
         self._ticks_since_plan = 0
         self._tick = 0
         self._fallen = False
@@ -191,38 +208,47 @@ class BalanceController:
 
     def _balance(self, q: np.ndarray, v: np.ndarray, start: float) -> Command:
         robot = self.robot
-        state = robot.pendulum_state(q, v)
-        if self._fallen or abs(state.sagittal.theta1_rad) > FALL_LEAN_RAD or abs(state.frontal.theta1_rad) > FALL_LEAN_RAD:
+        planning = self._plan is None or self._ticks_since_plan >= self.mpc_every
+        measured = self.ik.shared_kinematics(q)
+        if planning:
+            state = robot.pendulum_state(q, v)
+            leans = state.sagittal.theta1_rad, state.frontal.theta1_rad
+            lower_com, upper_com = state.lower_com_m, state.upper_com_m
+        else:
+            # Between plans only rod 1's leans and the sub-CoMs are needed, which the kinematics the feed-forward
+            # shares hold: rod 1 points from the ankle point to the lower CoM (see dipmpc.mapping).
+            state = functools.partial(robot.pendulum_state, q.copy(), v.copy())
+            lower_com, upper_com = measured.lower_com, measured.upper_com
+            rod = lower_com - measured.ankle_point
+            leans = math.atan2(rod[0], rod[2]), math.atan2(rod[1], rod[2])
+        if self._fallen or abs(leans[0]) > FALL_LEAN_RAD or abs(leans[1]) > FALL_LEAN_RAD:
             self._fallen = True
             return self._holding("the robot leans beyond recovery", start, ControllerMode.FALLEN, state)
-        if self._plan is None or self._ticks_since_plan >= self.mpc_every:
+        if planning:
             self._plan = self.mpc.solve(state)
-            self._plan_state = state
-            self._planned_by_tick.clear()
+            self._planned = self._planned_sub_coms(self._plan, state)
             self._ticks_since_plan = 0
+        now = self._ticks_since_plan
         self._ticks_since_plan += 1
         plan = self._plan
-        now = self._ticks_since_plan - 1
-        planned = [self._planned_sub_coms(now + ticks) for ticks in (0, 1, 2)]
+        positions, steps, rates, accelerations = self._planned
+        planned, step, rate, acceleration = positions[now], steps[now], rates[now], accelerations[now]
         # The IK integrates the reference configuration, which the joint impedance holds the robot to. Its
-        # sub-CoM targets move with the plan over the tick, plus a slow servo of the measured sub-CoMs onto the
-        # plan (it also takes up the impedance's steady sag).
+        # sub-CoMs move with the plan over the tick, plus a slow servo of the measured sub-CoMs onto the plan (it
+        # also takes up the impedance's steady sag); the IK is given that shift as a velocity over the tick.
         gain = self.tracking_gain_1_s * self.tick_s
-        reference_lower, reference_upper = robot.sub_coms(self._configuration_ref)
-        lower = reference_lower + (planned[1][0] - planned[0][0]) + gain * (planned[0][0] - state.lower_com_m)
-        upper = reference_upper + (planned[1][1] - planned[0][1]) + gain * (planned[0][1] - state.upper_com_m)
-        result = self.ik.solve(self._configuration_ref, lower, upper)
+        h = self.tick_s
+        lower_shift = step[0] + gain * (planned[0] - lower_com)
+        upper_shift = step[1] + gain * (planned[1] - upper_com)
+        result = self.ik.solve(self._configuration_ref, None, None, lower_shift / h, upper_shift / h)
         if not _finite(result.q_ref, result.v_ref):
             return self._holding("the whole-body IK returned a non-finite reference", start, state=state)
         self._configuration_ref = result.q_ref
         # Feed-forward of the planned motion: the joint accelerations that give the sub-CoMs the plan's
         # accelerations (plus a pull onto the plan), through the inverse dynamics at the measured state.
-        h = self.tick_s
-        accelerations = [(planned[2][i] - 2 * planned[1][i] + planned[0][i]) / h**2 for i in (0, 1)]
-        rates = [(planned[1][i] - planned[0][i]) / h for i in (0, 1)]
         joint_accelerations = self.ik.accelerations(
-            q, v, accelerations[0], accelerations[1],
-            com_references=(planned[0][0], planned[0][1], rates[0], rates[1]), com_gains=self.com_servo_gains,
+            q, v, acceleration[0], acceleration[1],
+            com_references=(planned[0], planned[1], rate[0], rate[1]), com_gains=self.com_servo_gains,
         )  # fmt: skip
         feedforward = self.ik.feedforward(q, v, joint_accelerations)
         tau = feedforward.tau_Nm
@@ -275,26 +301,27 @@ class BalanceController:
                 joint_q_ref[positions] += hold * (held.positions - joint_q_ref[positions])
                 joint_v_ref[velocities] += hold * (held.velocities - joint_v_ref[velocities])
 
-    def _planned_sub_coms(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper CoMs (m) the current plan puts ``ticks`` ticks after it was made.
+    def _planned_sub_coms(self, plan: Plan, state: PendulumState) -> tuple[np.ndarray, ...]:
+        """The lower and upper CoMs (m) a new plan puts at each tick until the next one, and their motion.
 
-        Each tick needs them at itself and at the next two ticks: the two it shares with the previous one are
-        kept until the next plan. They are placed from the rod lengths and ankle points of the state the plan
-        started from, which hardly change over a re-planning period.
+        Returns ``(positions, steps, rates, accelerations)``: the sub-CoMs at ticks ``0 .. mpc_every + 1`` after
+        the plan, shape (T, 2, 3) with rows lower, upper; their change over each tick (m), that change over the
+        tick (m/s), and their second difference over the tick squared (m/s²), each indexed by the tick it starts
+        at. All at once, when the plan is made, rather than one tick at a time. They are placed from the rod
+        lengths and ankle points of the state the plan started from, which hardly change over a re-planning
+        period; the masses' positions are planned in the sagittal plane (see ``plane_strategies``), so its
+        heights are taken.
         """
-        planned = self._planned_by_tick.get(ticks)
-        if planned is None:
-            after_s = ticks * self.tick_s
-            references = {}
-            for plane in PLANES:
-                q_ref, dq_ref = self._plan.planes[plane].reference(after_s)
-                references[plane] = self._plan_state.plane(plane).with_coordinates(q_ref, dq_ref)
-            # The masses' positions are planned in the sagittal plane (see plane_strategies): take its heights.
-            planned = self.robot.sub_coms_from_pendulum(
-                references["sagittal"], references["frontal"], height_from="sagittal"
-            )
-            self._planned_by_tick[ticks] = planned
-        return planned
+        planes = [plan.planes[plane] for plane in PLANES]
+        states = [state.plane(plane) for plane in PLANES]
+        initial, rates = zip(*(planar.reference(0.0) for planar in planes))
+        # The references hold the first interval's accelerations up to its end.
+        after_s = np.minimum(np.arange(self.mpc_every + 2) * self.tick_s, min(planar.dt_s for planar in planes))
+        return kernels.planned_sub_coms(
+            np.array(initial), np.array(rates), np.array([planar.first_acceleration for planar in planes]), after_s,
+            np.array([s.l1_m for s in states]), np.array([s.ankle_horizontal_m for s in states]),
+            np.array([s.ankle_vertical_m for s in states]), self.tick_s,
+        )  # fmt: skip
 
     def _holding(self, message, start, mode=ControllerMode.HOLDING, state=None) -> Command:
         """The last safe command, with zero velocity references."""

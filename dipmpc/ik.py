@@ -53,6 +53,7 @@ import pinocchio as pin
 import proxsuite
 from scipy.linalg.lapack import dgesv as _lu_solve
 
+from . import kernels
 from .errors import ConfigurationError
 from .humanoid import Humanoid
 
@@ -240,8 +241,8 @@ class WholeBodyIK:
         locked = set(robot.arm_v_indices.tolist()) if self.arms_tied else set()
         self.free_v_indices = np.array([i for i in range(6, model.nv) if i not in locked], dtype=int)
         n = self.free_v_indices.size
-        # Columns of the QP: the free joints, then the right-hand side (see ``_rows``); a view when all are free.
-        self._columns = slice(6, None) if n == model.nv - 6 else np.append(self.free_v_indices, model.nv)
+        # Columns of the QP: the free joints, then the right-hand side (see ``_rows``).
+        self._columns = np.append(self.free_v_indices, model.nv)
         self._joint_step_slice = slice(6, None) if n == model.nv - 6 else self.free_v_indices
         self._step_bound, free_q_indices, self._lower_position, self._upper_position = _step_limits(
             model, self.free_v_indices, self.dt_s
@@ -274,28 +275,25 @@ class WholeBodyIK:
         self._step = np.zeros(model.nv)
         half_length_m = 0.5 * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])
         self._wrench_scale = np.array([1.0, 1.0, 1.0, half_length_m**2, half_length_m**2, half_length_m**2])
-        # The closed-form step's KKT system (see _closed_form_step): n free joints, six equality rows.
-        self._step_kkt, self._step_kkt_right = np.zeros((n + 6, n + 6)), np.zeros(n + 6)
         # A held joint whose multiplier is this far on the wrong side (cost per rad) is within about 1e-10 rad of the
         # exact optimum: the Hessian is at least the posture weight along every joint.
         self._multiplier_tolerance = 1e-10 * self._posture_weight
         # The joints the last closed-form step held at a bound, and whether at the upper one (reset with the workspace).
         self._no_held_joints = (np.zeros(0, dtype=int), np.zeros(0, dtype=bool))
-        self._contact_weighting = np.empty(12)
+        self._no_shift = np.zeros(3)
         self._zero_acceleration = np.zeros(model.nv)
         # accelerations(): its variables, the base and the free joints (tied arms are not variables: their
         # acceleration is zero), as columns of v and as entries of the joints' posture; the task weights per row;
         # the regularisation of the base (a tiny one) and of the joints (the posture weight); the KKT buffers.
-        all_free = n == model.nv - 6
-        self._acceleration_columns = slice(None) if all_free else np.concatenate((np.arange(6), self.free_v_indices))
-        self._acceleration_joints = slice(None) if all_free else self.free_v_indices - 6
+        self._acceleration_columns = np.concatenate((np.arange(6), self.free_v_indices))
         self._acceleration_task_weights = np.repeat(
             [weights.lower_com_per_m2, weights.upper_com_per_m2, weights.trunk_per_rad2], 3
         )
         self._acceleration_regularisation = np.full(6 + n, self._posture_weight)
         self._acceleration_regularisation[:6] = 1e-6
-        self._acceleration_targets = np.zeros(9)
-        self._kkt, self._kkt_right = np.zeros((6 + n + 12, 6 + n + 12)), np.zeros(6 + n + 12)
+        self._sole_drifts = np.zeros(12)
+        self._com_terms, self._trunk_terms = np.zeros((10, 3)), np.zeros((3, 3))
+        self._com_gains = np.array([0.0, 0.0, self._lower_from_com, self._lower_from_upper])
         self._kinematics = _Kinematics(self)
         self._legs = tuple(_leg_columns(robot, frame_id) for frame_id in robot.sole_frame_ids)
 
@@ -338,8 +336,8 @@ class WholeBodyIK:
     def solve(
         self,
         q: np.ndarray,
-        lower_com_m: np.ndarray,
-        upper_com_m: np.ndarray,
+        lower_com_m: np.ndarray | None,
+        upper_com_m: np.ndarray | None,
         lower_com_velocity_m_s: np.ndarray | None = None,
         upper_com_velocity_m_s: np.ndarray | None = None,
         trunk_rotation: np.ndarray | None = None,
@@ -350,7 +348,9 @@ class WholeBodyIK:
             q: Current configuration (nq). Pass the previous ``q_ref`` to integrate the IK open loop, or the
                 measured configuration to close the loop through the robot.
             lower_com_m, upper_com_m: Targets of the lower- and upper-body CoMs (3, m, world frame), e.g. from
-                :meth:`Humanoid.sub_coms_from_pendulum`.
+                :meth:`Humanoid.sub_coms_from_pendulum`. ``None`` targets the sub-CoM where ``q`` has it, so that
+                its velocity alone moves it: a robot loop that knows how far a sub-CoM should move over the tick
+                passes that shift over ``dt_s`` as the velocity and spares a CoM computation.
             lower_com_velocity_m_s, upper_com_velocity_m_s: Feed-forward velocities of those targets (3, m/s);
                 zero when omitted.
             trunk_rotation: Target orientation of the trunk link (3 x 3, world frame); the reference from
@@ -362,13 +362,17 @@ class WholeBodyIK:
         """
         start = time.perf_counter()
         q = self._check_configuration(q)
-        lower_target = self._check_vector(lower_com_m, "lower_com_m")
-        upper_target = self._check_vector(upper_com_m, "upper_com_m")
+        lower_target = None if lower_com_m is None else self._check_vector(lower_com_m, "lower_com_m")
+        upper_target = None if upper_com_m is None else self._check_vector(upper_com_m, "upper_com_m")
+        dt = self.dt_s
+        lower_shift = self._shift(lower_com_velocity_m_s, "lower_com_velocity_m_s")
+        upper_shift = self._shift(upper_com_velocity_m_s, "upper_com_velocity_m_s")
         # One sum of squares is NaN or infinite when any entry is (or the numbers are absurd): a cheap guard that
         # spares the solver a hopeless problem and keeps the tick's time bounded.
-        if not math.isfinite(q @ q + lower_target @ lower_target + upper_target @ upper_target):
-            return self._fail(q, lower_target, upper_target, start)
-        model, data, dt, robot, nv = self._model, self._data, self.dt_s, self.robot, self._nv
+        inputs = [q, lower_shift, upper_shift] + [t for t in (lower_target, upper_target) if t is not None]
+        if not math.isfinite(sum(x @ x for x in inputs)):
+            return self._fail(q, start, inputs_finite=False)
+        model, data, robot, nv = self._model, self._data, self.robot, self._nv
         rows = self._rows
 
         # One pass computes the joint placements, the joint Jacobians and the subtree CoMs and their Jacobians.
@@ -377,12 +381,11 @@ class WholeBodyIK:
         rows[0:3, :nv] = pin.jacobianCenterOfMass(model, data, q, True)
         rows[3:6, :nv] = pin.getJacobianSubtreeCenterOfMass(model, data, robot.waist_joint_id)
         upper_com = data.com[robot.waist_joint_id]  # jacobianCenterOfMass leaves subtree CoMs in the world frame
-        upper_change = upper_target - upper_com
-        if upper_com_velocity_m_s is not None:
-            upper_change += dt * self._check_vector(upper_com_velocity_m_s, "upper_com_velocity_m_s")
-        lower_change = lower_target - (self._lower_from_com * data.com[0] - self._lower_from_upper * upper_com)
-        if lower_com_velocity_m_s is not None:
-            lower_change += dt * self._check_vector(lower_com_velocity_m_s, "lower_com_velocity_m_s")
+        upper_change = upper_shift if upper_target is None else upper_target - upper_com + upper_shift
+        lower_change = lower_shift
+        if lower_target is not None:
+            lower_change = lower_target - (self._lower_from_com * data.com[0] - self._lower_from_upper * upper_com)
+            lower_change += lower_shift
         rows[0:3, nv] = self._com_from_lower * lower_change + self._com_from_upper * upper_change
         rows[3:6, nv] = upper_change
         trunk = pin.updateFramePlacement(model, data, self.trunk_frame_id)
@@ -397,26 +400,17 @@ class WholeBodyIK:
         rows[15:21, :nv] = pin.getFrameJacobian(model, data, right, pin.LOCAL)
         rows[15:21, nv] = pin.log6(right_sole.actInv(right_reference)).vector
 
-        # Eliminate the base through the left sole (module docstring): B_L⁻¹ is the sole-to-base adjoint. The last
-        # column rides along, so one product reduces the Jacobians and the desired changes together.
-        to_base = data.oMi[1].actInv(left_sole).toActionMatrix()
-        augmented = rows[:, self._columns]
-        base = to_base @ augmented[9:15]
-        reduced = augmented - rows[:, :6] @ base
-        weighted = self._task_mixing @ reduced[0:9]
-        tasks, task_targets = weighted[:, :-1], weighted[:, -1]
-        hessian = tasks.T @ tasks
-        hessian.ravel()[:: hessian.shape[0] + 1] += (
-            self._posture_weight + self._lm_damping * float(task_targets @ task_targets)
-        )
         if self._standing_joints is None:
             posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
         else:
             posture_step = self._standing_joints - q[self._free_q_indices]
-        gradient = -(tasks.T @ task_targets) - self._posture_weight * posture_step
         low, high = self._step_box(q)
-
-        equality, equality_target = reduced[15:21, :-1], reduced[15:21, -1]
+        # Eliminate the base through the left sole (module docstring): B_L⁻¹ is the sole-to-base adjoint. The last
+        # column rides along, so one product reduces the Jacobians and the desired changes together.
+        to_base = data.oMi[1].actInv(left_sole).toActionMatrix()
+        hessian, gradient, equality, equality_target, base, tasks, task_targets = kernels.ik_qp_terms(
+            rows, self._columns, to_base, self._task_mixing, posture_step, self._posture_weight, self._lm_damping
+        )
         # Most ticks' QPs are solved exactly by a linear system or two. The first tick after a reset (or a failure)
         # goes to ProxQP regardless, to build its workspace from a real problem.
         joint_step = None
@@ -438,15 +432,14 @@ class WholeBodyIK:
             # A solved problem has a finite solution; an interrupted one may not.
             interrupted = status is IKStatus.MAX_ITERATIONS
             if status is IKStatus.FAILED or (interrupted and not math.isfinite(joint_step @ joint_step)):
-                return self._fail(q, lower_target, upper_target, start)
+                return self._fail(q, start)
             # The solver meets the box to its tolerance only; clipping makes the limits exact.
             joint_step = np.minimum(np.maximum(joint_step, low), high)
         step = self._step
-        step[:6] = base[:, -1] - base[:, :-1] @ joint_step
+        step[:6], residuals = kernels.ik_step_result(base, tasks, task_targets, joint_step, self._task_sqrt_weights)
         step[self._joint_step_slice] = joint_step
         q_ref = pin.integrate(model, q, step)
         self._last_q_ref = q_ref
-        residuals = (task_targets - tasks @ joint_step) / self._task_sqrt_weights
         left_sole, right_sole = rows[9:12, nv], rows[15:18, nv]
         return IKResult(
             q_ref=q_ref,
@@ -483,48 +476,15 @@ class WholeBodyIK:
         after :data:`CLOSED_FORM_ATTEMPTS` systems it gives up. Exact rather than to ProxQP's tolerance, and no
         iterations. Step units: rad (m for prismatic joints).
         """
-        kkt, right, n = self._step_kkt, self._step_kkt_right, hessian.shape[0]
-        kkt[:n, :n] = hessian
-        kkt[:n, n:] = equality.T
-        kkt[n:, :n] = equality
-        np.negative(gradient, out=right[:n])
-        right[n:] = equality_target
         held, at_high = self._held_joints
-        tolerance = self._multiplier_tolerance
-        for attempt in range(CLOSED_FORM_ATTEMPTS):
-            if held.size:
-                bounds = np.where(at_high, high[held], low[held])
-                size, rows = n + 6 + held.size, np.arange(n + 6, n + 6 + held.size)
-                system = np.zeros((size, size))
-                system[: n + 6, : n + 6] = kkt
-                system[rows, held] = system[held, rows] = 1.0
-                _, _, solution, info = _lu_solve(system, np.concatenate((right, bounds)))
-                multipliers = solution[n + 6 :]
-                pushing = np.where(at_high, multipliers >= -tolerance, multipliers <= tolerance)
-            else:  # the common case: the problem without the box
-                _, _, solution, info = _lu_solve(kkt, right)
-                pushing = held.astype(bool)
-            if info != 0:
-                return None
-            step = solution[:n]
-            # NaNs compare false: a non-finite step is never inside, and fails every test. (count_nonzero is the
-            # cheapest reduction of a boolean array.)
-            inside = (step > low) & (step < high)
-            inside[held] = True  # held joints are judged by their multipliers
-            if np.count_nonzero(inside) == n and np.count_nonzero(pushing) == held.size:
-                self._held_joints = held, at_high
-                if held.size:
-                    step[held] = bounds  # exactly on the bound, not a rounding off it
-                return step
-            if attempt == 0 and held.size:
-                # The previous tick's set no longer fits: start again from the problem without the box.
-                held, at_high = self._no_held_joints
-                continue
-            # Next guess: keep the held joints that push, add the ones that left the box at the bound they crossed.
-            leaving = np.flatnonzero(~inside)
-            held = np.concatenate((held[pushing], leaving))
-            at_high = np.concatenate((at_high[pushing], step[leaving] >= high[leaving]))
-        return None
+        found, step, held, at_high = kernels.closed_form_step(
+            hessian, gradient, equality, equality_target, low, high, held, at_high, self._multiplier_tolerance,
+            CLOSED_FORM_ATTEMPTS,
+        )  # fmt: skip
+        if not found:
+            return None
+        self._held_joints = held, at_high
+        return step
 
     def _step_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the free joints' ``Δq``: velocity limits times ``dt``, intersected with what keeps the joints
@@ -536,10 +496,13 @@ class WholeBodyIK:
         high = np.minimum(self._step_bound, np.maximum(self._upper_position - position, 0.0))
         return low, high
 
-    def _fail(self, q: np.ndarray, lower_target: np.ndarray, upper_target: np.ndarray, start: float) -> IKResult:
+    def _shift(self, velocity, name: str) -> np.ndarray:
+        """How far a feed-forward velocity (3, m/s; ``None`` for none) moves a target over the tick (m)."""
+        return self._no_shift if velocity is None else self.dt_s * self._check_vector(velocity, name)
+
+    def _fail(self, q: np.ndarray, start: float, inputs_finite: bool = True) -> IKResult:
         """The safe answer when no step came out: hold at rest, at ``q`` or, if ``q`` itself is not finite, at the
-        last good reference."""
-        inputs_finite = np.isfinite(q).all() and np.isfinite(lower_target).all() and np.isfinite(upper_target).all()
+        last good reference. ``inputs_finite=False`` reports that the tick's inputs were not finite."""
         iterations = self._qp.results.info.iter
         # The solver's warm start may now hold NaNs: the next tick starts from a fresh workspace.
         self._new_workspace()
@@ -594,6 +557,11 @@ class WholeBodyIK:
         steps = leg.T @ solution if info == 0 else np.zeros((columns.size, 2))  # singular: hold the leg as it is
         return FootHold(positions - 7, columns - 6, q[positions] + steps[:, 0], steps[:, 1])
 
+    def shared_kinematics(self, q: np.ndarray) -> "_Kinematics":
+        """The position-level kinematics at ``q`` that :meth:`accelerations` and :meth:`feedforward` share (computed
+        once per configuration; read them, do not modify them): sub-CoMs, ankle point, sole and task Jacobians."""
+        return self._kinematics.at(self._check_configuration(q))
+
     def feedforward(self, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> FeedForward:
         r"""Joint torques and contact wrenches that produce the acceleration ``a`` (zero by default) at ``(q, v)``.
 
@@ -632,15 +600,9 @@ class WholeBodyIK:
         across_x, across_y = left_x - right_x, left_y - right_y
         along = ((com_x - right_x) * across_x + (com_y - right_y) * across_y) / (across_x**2 + across_y**2)
         share = min(max(along, 0.0), 1.0)
-        base, weighting = kinematics.contact_base, self._contact_weighting
-        np.multiply(self._wrench_scale, share, out=weighting[:6])
-        np.multiply(self._wrench_scale, 1.0 - share, out=weighting[6:])
-        # A 6 x 6 system: LAPACK's LU directly (what np.linalg.solve calls, without its few µs of wrapping).
-        _, _, total, info = _lu_solve((base * weighting) @ base.T, dynamics[:6])
-        if info > 0:
-            raise np.linalg.LinAlgError("Singular matrix")
-        wrenches = weighting * (base.T @ total)
-        tau = dynamics[6:] - kinematics.sole_joint_columns_t @ wrenches
+        tau, wrenches = kernels.contact_split(
+            dynamics, kinematics.contact_base, kinematics.sole_joint_columns_t, self._wrench_scale, share
+        )
         return FeedForward(tau_Nm=tau, left_wrench=wrenches[:6], right_wrench=wrenches[6:], left_share=share)
 
     # --- accelerations --------------------------------------------------------------------------------------------
@@ -679,56 +641,43 @@ class WholeBodyIK:
         model, data, nv = self._model, self._feedforward_data, self._nv
         waist = self.robot.waist_joint_id
         kinematics = self._kinematics.at(q)
-        tasks = kinematics.tasks
         # The drifts J̇v: one second-order pass (it runs the forward kinematics with v and a = 0 itself).
         pin.centerOfMass(model, data, q, v, self._zero_acceleration, True)
+        com_terms = self._com_terms
+        com_terms[0] = data.acom[0]
         # centerOfMass leaves subtree accelerations in their joint's frame.
-        upper_drift = data.oMi[waist].rotation @ data.acom[waist]
-        lower_drift = self._lower_from_com * data.acom[0] - self._lower_from_upper * upper_drift
-        lower_acceleration = np.array(lower_com_acceleration, dtype=float)
-        upper_acceleration = np.array(upper_com_acceleration, dtype=float)
-        if com_references is not None:
-            lower_ref, upper_ref, lower_rate, upper_rate = com_references
-            stiffness, damping = com_gains
-            lower_now, upper_now = kinematics.lower_com, kinematics.upper_com
-            lower_acceleration += stiffness * (lower_ref - lower_now) + damping * (lower_rate - tasks[0:3] @ v)
-            upper_acceleration += stiffness * (upper_ref - upper_now) + damping * (upper_rate - tasks[3:6] @ v)
-        targets = self._acceleration_targets
-        targets[0:3] = lower_acceleration - lower_drift
-        targets[3:6] = upper_acceleration - upper_drift
-        trunk_drift = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, pin.LOCAL).angular
-        trunk_velocity = pin.getFrameVelocity(model, data, self.trunk_frame_id, pin.LOCAL).angular
-        trunk_error = pin.log3(kinematics.trunk_rotation.T @ self.trunk_rotation_reference)
-        stiffness, damping = trunk_gains
-        targets[6:9] = stiffness * trunk_error - damping * trunk_velocity - trunk_drift
-
-        # The KKT system [[H, Cᵀ], [C, 0]] [a; λ] = [g; -J̇_f v] in the m variables (all of v unless arms are tied),
-        # written into preallocated buffers.
-        kkt, right, columns = self._kkt, self._kkt_right, self._acceleration_columns
-        m = kkt.shape[0] - 12
-        tasks, soles = tasks[:, columns], kinematics.soles[:, columns]  # views when every joint is free
-        task_weights = self._acceleration_task_weights
-        np.matmul(tasks.T, task_weights[:, None] * tasks, out=kkt[:m, :m])
-        kkt.ravel()[: m * (m + 13) : m + 13] += self._acceleration_regularisation
-        np.matmul(tasks.T, task_weights * targets, out=right[:m])
-        stiffness, damping = posture_gains
-        # The posture pulls the joints only (the base's regularisation targets zero).
-        joints = self._acceleration_joints
-        posture = stiffness * kinematics.posture_difference[joints] - damping * v[6:][joints]
-        right[6:m] += self._posture_weight * posture
-        kkt[m:, :m] = soles
-        kkt[:m, m:] = soles.T
-        for row, frame in zip((m, m + 6), self.robot.sole_frame_ids):
-            drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-            right[row : row + 6] = -drift.vector
-        # LAPACK's LU directly: what np.linalg.solve calls, without its wrapping.
-        _, _, solution, info = _lu_solve(kkt, right)
-        if info > 0:
+        com_terms[1] = data.oMi[waist].rotation @ data.acom[waist]
+        com_terms[2] = lower_com_acceleration
+        com_terms[3] = upper_com_acceleration
+        gains = self._com_gains
+        if com_references is None:
+            gains[0:2] = 0.0
+        else:
+            com_terms[4:8] = com_references
+            gains[0:2] = com_gains
+        com_terms[8], com_terms[9] = kinematics.lower_com, kinematics.upper_com
+        trunk_terms = self._trunk_terms
+        trunk_terms[0] = pin.log3(kinematics.trunk_rotation.T @ self.trunk_rotation_reference)
+        trunk_terms[1] = pin.getFrameVelocity(model, data, self.trunk_frame_id, pin.LOCAL).angular
+        trunk_terms[2] = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, pin.LOCAL).angular
+        drifts = self._sole_drifts
+        left, right = self.robot.sole_frame_ids
+        drifts[:6] = pin.getFrameClassicalAcceleration(model, data, left, pin.LOCAL_WORLD_ALIGNED).vector
+        drifts[6:] = pin.getFrameClassicalAcceleration(model, data, right, pin.LOCAL_WORLD_ALIGNED).vector
+        # The KKT system [[H, Cᵀ], [C, 0]] [a; λ] = [g; -J̇_f v] in the m variables (all of v unless arms are tied).
+        columns = self._acceleration_columns
+        solution = kernels.acceleration_solve(
+            kinematics.tasks, kinematics.soles, columns, self._acceleration_task_weights,
+            self._acceleration_regularisation, self._posture_weight, v, com_terms, gains, trunk_terms,
+            np.asarray(trunk_gains, dtype=float), kinematics.posture_difference, np.asarray(posture_gains, dtype=float),
+            drifts,
+        )  # fmt: skip
+        if not math.isfinite(solution @ solution):
             raise np.linalg.LinAlgError("Singular matrix")
-        if m == nv:
-            return solution[:nv]
+        if solution.size == nv:
+            return solution
         accelerations = np.zeros(nv)
-        accelerations[columns] = solution[:m]
+        accelerations[columns] = solution
         return accelerations
 
     # --- input checks --------------------------------------------------------------------------------------------
@@ -775,6 +724,7 @@ class _Kinematics:
         contact_base: Their base columns transposed, ``[J_L,base^T  J_R,base^T]`` (6 x 12).
         sole_joint_columns_t: Their joint columns transposed (nv - 6 x 12).
         lower_com, upper_com: Sub-CoMs (3, m).
+        ankle_point: Mid-point of the two ankle joints (3, m): the pendulum's pivot.
         com_xy, sole_xy: Ground projections of the whole CoM and of the two soles' origins (floats, m).
         trunk_rotation: Orientation of the trunk link (3 x 3).
         posture_difference: ``(q_standing ⊖ q)`` of the joints (nv - 6, rad).
@@ -792,6 +742,7 @@ class _Kinematics:
         self.sole_joint_columns_t = self.soles[:, 6:].T
         self.lower_com = np.zeros(3)
         self.upper_com = np.zeros(3)
+        self.ankle_point = np.zeros(3)
         self.com_xy = (0.0, 0.0)
         self.sole_xy = (0.0, 0.0, 0.0, 0.0)
         self.trunk_rotation = np.eye(3)
@@ -815,6 +766,9 @@ class _Kinematics:
         self.com_xy = (float(com[0]), float(com[1]))
         self.upper_com[:] = upper
         self.lower_com[:] = self._lower_from_com * com - self._lower_from_upper * upper
+        left_ankle, right_ankle = robot.ankle_joint_ids
+        np.add(data.oMi[left_ankle].translation, data.oMi[right_ankle].translation, out=self.ankle_point)
+        self.ankle_point *= 0.5
         self.trunk_rotation[:] = pin.updateFramePlacement(model, data, self._trunk_frame_id).rotation
         left, right = robot.sole_frame_ids
         left_x, left_y, _ = pin.updateFramePlacement(model, data, left).translation.tolist()

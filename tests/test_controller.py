@@ -130,3 +130,44 @@ def test_a_lightly_loaded_leg_holds_its_foot_where_the_ik_anchored_it():
     assert np.array_equal(q_ref, standing_q_ref) and np.array_equal(v_ref, standing_v_ref)
     with pytest.raises(ValueError, match="foot_hold_share"):
         BalanceController(robot, "full", foot_hold_share=0.8)
+
+
+def test_between_plans_the_measured_pendulum_state_is_computed_when_read_and_is_the_ticks_own():
+    robot = cached_robot("g1")
+    controller = BalanceController(robot, "full", mpc_every=5)
+    simulation, commands = run(robot, controller, 0.3, push_n=[0.0, 40.0, 0.0], push_at_s=0.1)
+    rng = np.random.default_rng(5)
+    q, v = robot.q_standing.copy(), rng.normal(0.0, 0.2, robot.model.nv)
+    for tick in range(7):
+        command = controller.step(q, v)
+        planned = tick % 5 == 0  # a new plan every 5 ticks: its tick needs the state, the others do not
+        assert callable(command.measured_pendulum) is not planned
+        q_then, v_then = q.copy(), v.copy()
+        q[7:] += 0.01  # the caller reuses its buffers: the command's state is the tick's, not theirs
+        v += 0.1
+        expected = robot.pendulum_state(q_then, v_then)
+        assert command.pendulum.sagittal == expected.sagittal and command.pendulum.frontal == expected.frontal
+        assert not callable(command.measured_pendulum)  # computed once, then kept
+    assert all(c.pendulum is not None for c in commands)
+
+
+def test_the_sub_com_targets_of_a_plan_are_its_references_placed_on_the_robot():
+    """The controller places a new plan's references for every tick until the next plan in one batch: each is what
+    the plan's reference at that tick places through the inverse map."""
+    robot = cached_robot("talos")
+    controller = BalanceController(robot, "full")
+    rng = np.random.default_rng(2)
+    state = robot.pendulum_state(robot.q_standing, rng.normal(0.0, 0.3, robot.model.nv))
+    plan = controller.mpc.solve(state)
+    positions, steps, rates, accelerations = controller._planned_sub_coms(plan, state)
+    assert positions.shape == (controller.mpc_every + 2, 2, 3)
+    for tick, placed in enumerate(positions):
+        references = {p: state.plane(p).with_coordinates(*plan.planes[p].reference(tick * controller.tick_s))
+                      for p in ("sagittal", "frontal")}  # fmt: skip
+        lower, upper = robot.sub_coms_from_pendulum(references["sagittal"], references["frontal"], "sagittal")
+        np.testing.assert_allclose(placed, [lower, upper], rtol=0, atol=1e-12)
+    h = controller.tick_s
+    np.testing.assert_allclose(steps, np.diff(positions, axis=0), atol=1e-15)
+    np.testing.assert_allclose(rates * h, steps, atol=1e-15)
+    np.testing.assert_allclose(accelerations * h**2, np.diff(steps, axis=0), atol=1e-15)
+    assert np.abs(rates).max() > 1e-4  # the plan moves: the comparison above compared motion, not stillness

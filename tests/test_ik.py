@@ -296,3 +296,26 @@ def test_accelerations_and_feedforward_share_kinematics_only_at_the_same_configu
     moved, fresh = ik.feedforward(q, v, accelerations), WholeBodyIK(robot).feedforward(q.copy(), v, accelerations)
     assert np.array_equal(moved.tau_Nm, fresh.tau_Nm)
     assert np.array_equal(ik.accelerations(q, v, lower, upper), WholeBodyIK(robot).accelerations(q, v, lower, upper))
+
+
+def test_a_target_left_out_is_the_sub_com_where_it_is_moved_by_its_velocity():
+    robot = cached_robot("talos")
+    rng = np.random.default_rng(11)
+    q = random_configuration(robot, rng, spread=0.1)
+    lower, upper = robot.sub_coms(q)
+    lower_velocity, upper_velocity = rng.normal(0.0, 0.2, 3), rng.normal(0.0, 0.2, 3)
+    ik = WholeBodyIK(robot)
+    ik.reset(q)  # the soles' references where q has them
+    shifted = ik.solve(q, None, None, lower_velocity, upper_velocity)
+    ik.reset(q)
+    targeted = ik.solve(q, lower, upper, lower_velocity, upper_velocity)
+    assert shifted.status is targeted.status is IKStatus.SOLVED
+    np.testing.assert_allclose(shifted.q_ref, targeted.q_ref, rtol=0, atol=1e-12)
+    # It did move the sub-CoMs: by the velocities over the tick, to first order.
+    moved_lower, moved_upper = robot.sub_coms(shifted.q_ref)
+    dt = 1e-3
+    assert np.linalg.norm(moved_lower - lower - dt * lower_velocity) < 0.2 * dt * np.linalg.norm(lower_velocity)
+    assert np.linalg.norm(moved_upper - upper - dt * upper_velocity) < 0.2 * dt * np.linalg.norm(upper_velocity)
+    ik.reset(q)
+    held = ik.solve(q, None, None)
+    assert held.status is IKStatus.SOLVED and np.linalg.norm(held.lower_com_residual_m) < 1e-6
