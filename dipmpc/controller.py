@@ -92,6 +92,13 @@ class Command:
         return state
 
 
+@functools.lru_cache(maxsize=None)
+def _balancing_status(plan_status: str, ik_status) -> ControllerStatus:
+    """The status of a tick that balanced (one object per pair of statuses: a tick need not build it)."""
+    message = "" if plan_status == PlanStatus.OPTIMAL else f"MPC: {plan_status}"
+    return ControllerStatus(ControllerMode.BALANCING, plan_status, str(ik_status.value), message)
+
+
 def _finite(*vectors: np.ndarray) -> bool:
     """Whether every entry is finite: a sum of squares is NaN or infinite when any entry is (or when the numbers
     are absurd, beyond 1e150, which a robot loop must not command either). ~1 µs against ~5 for ``np.isfinite``."""
@@ -259,12 +266,9 @@ class BalanceController:
         if not _finite(joint_q_ref, joint_v_ref):
             return self._holding("the foot-holding references are not finite", start, state=state)
         self._hold = _Hold(joint_q_ref, joint_v_ref, tau.copy(), result.q_ref.copy())
-        mode = ControllerMode.BALANCING
-        message = "" if plan.status == PlanStatus.OPTIMAL else f"MPC: {plan.status}"
         return Command(
-            self._hold.q_ref, self._hold.v_ref, self._hold.tau_ff,
-            ControllerStatus(mode, plan.status, str(result.status.value), message), state, plan,
-            self._hold.configuration, time.perf_counter() - start,
+            self._hold.q_ref, self._hold.v_ref, self._hold.tau_ff, _balancing_status(plan.status, result.status), state,
+            plan, self._hold.configuration, time.perf_counter() - start,
         )  # fmt: skip
 
     # The MPC keeps the CoP this fraction of the sole's length away from the support's edges: a real foot

@@ -369,8 +369,12 @@ class WholeBodyIK:
         upper_shift = self._shift(upper_com_velocity_m_s, "upper_com_velocity_m_s")
         # One sum of squares is NaN or infinite when any entry is (or the numbers are absurd): a cheap guard that
         # spares the solver a hopeless problem and keeps the tick's time bounded.
-        inputs = [q, lower_shift, upper_shift] + [t for t in (lower_target, upper_target) if t is not None]
-        if not math.isfinite(sum(x @ x for x in inputs)):
+        size = q @ q + lower_shift @ lower_shift + upper_shift @ upper_shift
+        if lower_target is not None:
+            size += lower_target @ lower_target
+        if upper_target is not None:
+            size += upper_target @ upper_target
+        if not math.isfinite(size):
             return self._fail(q, start, inputs_finite=False)
         model, data, robot, nv = self._model, self._data, self.robot, self._nv
         rows = self._rows
@@ -735,6 +739,8 @@ class _Kinematics:
         self._model, self.data, self._robot = model, model.createData(), robot
         self._lower_from_com, self._lower_from_upper = ik._lower_from_com, ik._lower_from_upper
         self._trunk_frame_id = ik.trunk_frame_id
+        one_dof = all(model.nqs[j] == 1 for j in range(2, model.njoints))
+        self._standing_joints = robot.q_standing[7:].copy() if one_dof else None
         self._key: bytes | None = None
         self.tasks = np.zeros((9, model.nv))
         self.soles = np.zeros((12, model.nv))
@@ -776,7 +782,10 @@ class _Kinematics:
         self.sole_xy = (left_x, left_y, right_x, right_y)
         self.soles[0:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)
         self.soles[6:12] = pin.getFrameJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)
-        self.posture_difference[:] = pin.difference(model, q, robot.q_standing)[6:]
+        if self._standing_joints is None:
+            self.posture_difference[:] = pin.difference(model, q, robot.q_standing)[6:]
+        else:  # one-dof joints only: a plain difference of angles
+            np.subtract(self._standing_joints, q[7:], out=self.posture_difference)
         self._key = key
         return self
 
