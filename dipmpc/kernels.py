@@ -235,3 +235,29 @@ def planned_sub_coms(initial, rates, accelerations, after_s, l1_m, ankle_horizon
                 positions[tick, 1, 2] = ankle_vertical_m[0] + l1_m[0] * cos1 + d2 * cos2
     steps = positions[1:] - positions[:-1]
     return positions, steps, steps / tick_s, (steps[1:] - steps[:-1]) / (tick_s * tick_s)
+
+
+@njit(cache=True)
+def pendulum_forces_and_reaction(m1, m2, l1, gravity, inertia1, inertia2, q, dq, ddq):
+    """The body of :func:`dipmpc.pendulum.forces_and_reaction` (see its docstring for the complex-number form),
+    for ``k`` states given as (4, k) arrays: (6, k)."""
+    count = q.shape[1]
+    result = np.empty((6, count))
+    for k in range(count):
+        direction1, direction2 = np.exp(1j * q[0, k]), np.exp(1j * q[1, k])
+        spin1, spin2 = dq[0, k], dq[1, k]
+        turning1, turning2 = 1j * ddq[0, k] - spin1 * spin1, 1j * ddq[1, k] - spin2 * spin2
+        mass1 = (ddq[2, k] + q[2, k] * turning1 + 2j * dq[2, k] * spin1) * direction1
+        relative2 = (ddq[3, k] + q[3, k] * turning2 + 2j * dq[3, k] * spin2) * direction2
+        mass2 = l1 * turning1 * direction1 + relative2
+        reaction = m1 * mass1 + m2 * mass2
+        in_rod1 = m1 * (mass1 + gravity) * np.conj(direction1)
+        force2 = m2 * (mass2 + gravity)
+        in_rod1_of_2, in_rod2 = force2 * np.conj(direction1), force2 * np.conj(direction2)
+        result[0, k] = q[2, k] * in_rod1.imag + l1 * in_rod1_of_2.imag + inertia1 * ddq[0, k]
+        result[1, k] = q[3, k] * in_rod2.imag + inertia2 * ddq[1, k]
+        result[2, k] = in_rod1.real
+        result[3, k] = in_rod2.real
+        result[4, k] = reaction.imag
+        result[5, k] = reaction.real
+    return result

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from . import kernels
+
 GRAVITY_M_S2 = 9.81
 
 
@@ -123,8 +125,9 @@ def forces_and_reaction(p: PendulumParameters, q, dq, ddq) -> np.ndarray:
     ``m g e_z``) at ``k`` states at once, given as (4, k) arrays: (6, k).
 
     The same dynamics as :func:`mass_matrix_rows`, :func:`bias_terms` and :func:`mass_accelerations`
-    (tests/test_pendulum.py checks them against those), in few array operations: the MPC evaluates them along
-    its horizon every tick, where those generic forms cost ~50 µs of NumPy's per-operation overhead.
+    (tests/test_pendulum.py checks them against those), in one compiled loop (:mod:`dipmpc.kernels`): the MPC
+    evaluates them along its horizon every tick, where those generic forms cost ~50 µs of NumPy's per-operation
+    overhead. ``q, dq, ddq`` may also be one state each, (4,): the result is then (6,).
 
     Plane vectors ``(x, z)`` are complex numbers ``z + i x``, so that rod i's direction ``u_i = (sin θi, cos θi)``
     is ``e^{iθi}``, its normal ``n_i = (cos θi, -sin θi)`` is ``i e^{iθi}``, and a vector's components along
@@ -133,25 +136,14 @@ def forces_and_reaction(p: PendulumParameters, q, dq, ddq) -> np.ndarray:
     generalised forces are the Jacobians' projections of ``F_k = m_k (p̈_k + g e_z)`` plus the rods' rotational
     inertia.
     """
-    m1, m2, l1, g = p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2
-    directions = np.exp(1j * q[:2])  # e^{iθ1}, e^{iθ2}
-    spin = dq[:2]
-    turning = 1j * ddq[:2] - spin * spin  # i θ̈ - θ̇² of rods 1 and 2
-    # Each mass's acceleration relative to its rod's base (ankle, hip), in world coordinates.
-    relative = (ddq[2:] + q[2:] * turning + 2j * dq[2:] * spin) * directions
-    mass1 = relative[0]
-    mass2 = l1 * turning[0] * directions[0] + relative[1]  # the hip's acceleration, plus the relative one
-    reaction = m1 * mass1 + m2 * mass2
-    in_rod1 = m1 * (mass1 + g) * directions[0].conj()  # F1 along and normal to rod 1 (gravity: e_z = 1)
-    in_rods = m2 * (mass2 + g) * directions.conj()  # F2 along and normal to rods 1 and 2
-    result = np.empty((6,) + np.shape(mass1))
-    result[0] = q[2] * in_rod1.imag + l1 * in_rods[0].imag + p.inertia1_kgm2 * ddq[0]  # d1 n1·F1 + l1 n1·F2
-    result[1] = q[3] * in_rods[1].imag + p.inertia2_kgm2 * ddq[1]  # d2 n2·F2
-    result[2] = in_rod1.real  # u1·F1
-    result[3] = in_rods[1].real  # u2·F2
-    result[4] = reaction.imag
-    result[5] = reaction.real
-    return result
+    q, dq, ddq = (np.asarray(x, dtype=float) for x in (q, dq, ddq))
+    single = q.ndim == 1
+    if single:
+        q, dq, ddq = q[:, None], dq[:, None], ddq[:, None]
+    result = kernels.pendulum_forces_and_reaction(
+        p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2, p.inertia1_kgm2, p.inertia2_kgm2, q, dq, ddq
+    )
+    return result[:, 0] if single else result
 
 
 class ReconfigurablePendulum:
