@@ -92,7 +92,7 @@ class Command:
         return state
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _balancing_status(plan_status: str, ik_status) -> ControllerStatus:
     """The status of a tick that balanced (one object per pair of statuses: a tick need not build it)."""
     message = "" if plan_status == PlanStatus.OPTIMAL else f"MPC: {plan_status}"

@@ -561,7 +561,7 @@ class WholeBodyIK:
         steps = leg.T @ solution if info == 0 else np.zeros((columns.size, 2))  # singular: hold the leg as it is
         return FootHold(positions - 7, columns - 6, q[positions] + steps[:, 0], steps[:, 1])
 
-    def shared_kinematics(self, q: np.ndarray) -> "_Kinematics":
+    def shared_kinematics(self, q: np.ndarray) -> _Kinematics:
         """The position-level kinematics at ``q`` that :meth:`accelerations` and :meth:`feedforward` share (computed
         once per configuration; read them, do not modify them): sub-CoMs, ankle point, sole and task Jacobians."""
         return self._kinematics.at(self._check_configuration(q))

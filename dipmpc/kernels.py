@@ -8,6 +8,7 @@ and its closed-form active-set step, and the acceleration QP's KKT solve.
 Numba compiles a kernel the first time it is called and caches the machine code on disk: next to this file, or in
 ``NUMBA_CACHE_DIR`` (by default a ``dipmpc/numba`` folder in the user's cache directory where the package's own
 folder cannot be written). The first run on a machine spends some seconds compiling; later ones load the cache.
+Compiled code can catch exceptions only as ``Exception``: a singular linear system is caught so.
 """
 
 from __future__ import annotations
@@ -17,10 +18,11 @@ from pathlib import Path
 
 if "NUMBA_CACHE_DIR" not in os.environ and not os.access(Path(__file__).parent, os.W_OK):
     # A read-only install (a system site-packages): cache where the user can write, not nowhere.
-    os.environ["NUMBA_CACHE_DIR"] = str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "dipmpc" / "numba")
+    user_cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    os.environ["NUMBA_CACHE_DIR"] = str(user_cache / "dipmpc" / "numba")
 
-import numpy as np  # noqa: E402
-from numba import njit  # noqa: E402
+import numpy as np
+from numba import njit
 
 
 @njit(cache=True)
@@ -83,7 +85,7 @@ def closed_form_step(hessian, gradient, equality, equality_target, low, high, he
             right[n + 6 + k] = bounds[k]
         try:
             solution = np.linalg.solve(system, right)
-        except Exception:  # singular: a straight leg, or a held joint that the equality pins as well
+        except Exception:  # noqa: BLE001 singular: a straight leg, or a held joint that the equality pins too
             return False, np.zeros(n), held, at_high
         step = solution[:n].copy()
         # Comparisons with NaN are false: a non-finite step is never inside.
@@ -144,7 +146,8 @@ def acceleration_solve(
                          + damping * (com_terms[6, axis] - rates[axis]))  # fmt: skip
         targets[3 + axis] = (com_terms[3, axis] - upper_drift + stiffness * (com_terms[5, axis] - com_terms[9, axis])
                              + damping * (com_terms[7, axis] - rates[3 + axis]))  # fmt: skip
-        targets[6 + axis] = trunk_gains[0] * trunk_terms[0, axis] - trunk_gains[1] * trunk_terms[1, axis] - trunk_terms[2, axis]
+        targets[6 + axis] = (trunk_gains[0] * trunk_terms[0, axis] - trunk_gains[1] * trunk_terms[1, axis]
+                             - trunk_terms[2, axis])  # fmt: skip
     m = columns.size
     variables = np.ascontiguousarray(tasks[:, columns])
     weighted = variables * task_weights.reshape(-1, 1)
@@ -164,7 +167,7 @@ def acceleration_solve(
     right[m:] = -sole_drifts
     try:
         solution = np.linalg.solve(kkt, right)
-    except Exception:
+    except Exception:  # noqa: BLE001 singular
         return np.full(m, np.nan)
     return solution[:m].copy()
 
@@ -184,7 +187,7 @@ def contact_split(dynamics, contact_base, sole_joint_columns_t, wrench_scale, sh
     weighting[6:] = wrench_scale * (1.0 - share)
     try:
         total = np.linalg.solve((contact_base * weighting.reshape(1, -1)) @ contact_base.T, dynamics[:6].copy())
-    except Exception:
+    except Exception:  # noqa: BLE001 singular
         return np.full(dynamics.size - 6, np.nan), np.full(12, np.nan)
     wrenches = weighting * (contact_base.T @ total)
     return dynamics[6:] - np.ascontiguousarray(sole_joint_columns_t) @ wrenches, wrenches

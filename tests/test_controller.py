@@ -135,7 +135,7 @@ def test_a_lightly_loaded_leg_holds_its_foot_where_the_ik_anchored_it():
 def test_between_plans_the_measured_pendulum_state_is_computed_when_read_and_is_the_ticks_own():
     robot = cached_robot("g1")
     controller = BalanceController(robot, "full", mpc_every=5)
-    simulation, commands = run(robot, controller, 0.3, push_n=[0.0, 40.0, 0.0], push_at_s=0.1)
+    _, commands = run(robot, controller, 0.3, push_n=[0.0, 40.0, 0.0], push_at_s=0.1)
     rng = np.random.default_rng(5)
     q, v = robot.q_standing.copy(), rng.normal(0.0, 0.2, robot.model.nv)
     for tick in range(7):
