@@ -609,10 +609,11 @@ def test_qpsolvers_back_ends_plan_the_same_first_accelerations_as_proxsuite(robo
 
 
 def test_a_stalled_warm_start_is_solved_again_from_nothing():
-    # g1 pushed sideways with 0.9 x its ankle bound under full: when the push stops, the warm start from the
-    # pushed plan stalls ProxQP beyond its iteration cap (measured: 3539 iterations, against 58 from nothing), and
-    # holding the previous plan's accelerations then tips the foot over at once.
-    c = case("g1", "left")
+    # talos pushed forward with 0.9 x its ankle bound under full: a warm start stalls ProxQP beyond its iteration
+    # cap (measured: 10022 iterations on that tick, warm and then cold), and holding the previous plan's
+    # accelerations then tips the foot over. (g1 pushed sideways, the case first measured, no longer stalls since
+    # the first interval's CoP is kept inside the support should the push stop.)
+    c = case("talos", "forward")
     mpc = c.mpc("full")
     run, ticks = run_closed_loop(c, mpc, 0.9, duration_s=0.5)
     assert not any(tick.plan.status == PlanStatus.FAILED for tick in ticks)

@@ -218,7 +218,8 @@ class PlanarMPC:
             nodes = np.concatenate([now, self._previous._shifted_states(self.replan_period_s)], axis=2)
         else:
             nodes = now
-        rows, corrections = problem.node_corrections(self.pendulum, *nodes, force)
+        expected = self._previous.first_acceleration if self._previous is not None else None
+        rows, corrections = problem.node_corrections(self.pendulum, *nodes, force, expected)
         shift[rows] += corrections
         exact_rows, coefficients = problem.current_rows(self.pendulum, q)
         constraints = self._constraints

@@ -45,6 +45,14 @@ _SLACK_LINEAR_WEIGHT = 1e5
 _SLACK_QUADRATIC_WEIGHT = 1e3
 _SLACK_PRIORITY = {"cop_now_m": 100.0}
 _INFINITY = 1e20
+# Kept inside the reach ranges (k, rad): the rows hold at the nodes only, and between two plans the state moves on
+# along a parabola that can pass a bound it meets again at the next node (measured: the hip angle 3e-4 rad and k1
+# 2e-4 beyond in the template, where the ranges are the robot's and are checked at every step).
+_REACH_MARGIN = 2e-3
+# How much of the CoP margin the first interval may spend should a push stop before the next plan (see
+# CondensedProblem._push_may_stop). Measured on g1 pushed backward under `full`: all of it tips the foot by 0.1 mm
+# at the push's end; half of it costs the ankle and hip strategies one bisection step (0.25 N s).
+_PUSH_STOP_MARGIN_SHARE = 0.8
 
 
 @dataclass(frozen=True)
@@ -105,11 +113,15 @@ class CondensedProblem:
     dynamics_constant: np.ndarray = None  # (6,)
     dynamics_from_state: np.ndarray = None  # (6 x n_free)
     dynamics_from_acceleration: np.ndarray = None  # (6 x n_free)
+    # Per dynamics row (r,): +1 for a CoP row bounded above (the front edge), -1 below (the back edge), 0 otherwise.
+    cop_row_sides: np.ndarray = None
+    cop_margin_m: float = 0.0  # distance (m) the CoP rows keep from the support's edges
     # Maps from a plan's [x_0; a] to its states moved on by a given time (s), by time (see shifted_node_map).
     _shifted_node_maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def node_corrections(
-        self, pendulum: ReconfigurablePendulum, q_nodes, dq_nodes, ddq_nodes, external_force_n: float = 0.0
+        self, pendulum: ReconfigurablePendulum, q_nodes, dq_nodes, ddq_nodes, external_force_n: float = 0.0,
+        expected_acceleration=None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Rows and bound shifts that make the dynamics rows of nodes ``0..k-1`` exact at given states.
 
@@ -122,14 +134,17 @@ class CondensedProblem:
           there too (:meth:`current_rows`), so its shifts are the parts that do not depend on the plan (gravity at
           the actual lean, Coriolis and centrifugal terms, a horizontal force ``external_force_n`` (N) known to act
           now at the CoM's height, and the accelerations (column 0 of ``ddq_nodes``) that a servo holding the
-          frozen coordinates adds to the plan's);
+          frozen coordinates adds to the plan's); with a force, its CoP rows also hold should the force stop
+          now (:meth:`_push_may_stop`; ``expected_acceleration`` (4,), what the plan is likely to add to the
+          servo's, e.g. the previous plan's first accelerations, gives the vertical reaction there);
         - nodes 1..k-1 follow a trajectory the next plan will stay close to (the previous plan, moved on by the
           time since): the constraints become exact on that trajectory, a real-time iteration on their values.
         """
         dynamics = forces_and_reaction(pendulum.params, q_nodes, dq_nodes, ddq_nodes)  # (6, k)
         if external_force_n:
             q_now = q_nodes[:, 0]
-            dynamics[:4, 0] -= pendulum.push_forces(q_now, external_force_n, pendulum.com(q_now)[1])
+            push = pendulum.push_forces(q_now, external_force_n, pendulum.com(q_now)[1])
+            dynamics[:4, 0] -= push
             dynamics[4, 0] -= external_force_n
         deviation = self.projection @ (q_nodes - self.nominal_q[:, None])  # (n_free, k)
         # The linear model's acceleration terms; none at node 0, whose coefficients are exact (current_rows).
@@ -138,8 +153,39 @@ class CondensedProblem:
         linear = (self.dynamics_constant[:, None] + self.dynamics_from_state @ deviation
                   + self.dynamics_from_acceleration @ accelerations)  # fmt: skip
         shifts = self.row_from_dynamics @ (dynamics - linear)  # (r, k)
+        if external_force_n:
+            coefficients = pendulum.acceleration_coefficients(q_nodes[:, 0])
+            # The vertical reaction now, were the previous plan's accelerations applied (this plan's are unknown).
+            vertical = pendulum.params.total_mass_kg * pendulum.params.gravity_m_s2 + dynamics[5, 0]
+            if expected_acceleration is not None:
+                vertical += coefficients[5] @ expected_acceleration
+            shifts[:, 0] += self._push_may_stop(coefficients, push, external_force_n, vertical)
         # Node-major, as node_row_indices.
         return self.node_row_indices[: shifts.shape[1]].ravel(), shifts.T.ravel()
+
+    def _push_may_stop(self, coefficients: np.ndarray, push: np.ndarray, force_n: float,
+                       vertical_reaction_n: float) -> np.ndarray:
+        """Bound shifts (r,) of node 0's rows that keep its CoP inside the support should the push stop now.
+
+        The inputs planned now hold until the next plan, but the push they are planned with (``force_n`` (N),
+        the observer's estimate over the last period; ``push`` its generalised forces) may end before that. The
+        same inputs then accelerate the body by ``Δq̈ = -M⁻¹ f_push`` more, which changes the ground reaction by
+        ``ΔR = (m1 J1 + m2 J2) Δq̈ + (F, 0)`` (the push no longer takes its part of the horizontal reaction): a
+        CoP row's value, ``R_z (p_CoP - p)``, moves by a constant given the state. Each CoP row is tightened by
+        what of it the margin cannot take: for the one period such a stop lasts, the CoP may use the margin
+        (kept for the model's errors along the plan) up to the support's edge. The margin's share of a row is
+        ``margin R_z``, taken at ``vertical_reaction_n`` (N), an estimate of R_z now, as the plan's own R_z is not
+        known before it is solved; only :data:`_PUSH_STOP_MARGIN_SHARE` of it, for that estimate's error and the
+        CoP's drift over the period. ``coefficients`` are :meth:`ReconfigurablePendulum.acceleration_coefficients`
+        at the current state. Input rows do not move: the inputs are the same.
+        """
+        reaction_change = coefficients[4:] @ -np.linalg.solve(coefficients[:4], push)
+        reaction_change[0] += force_n
+        change = self.row_from_dynamics[:, 4:] @ reaction_change  # (r,)
+        allowance = _PUSH_STOP_MARGIN_SHARE * self.cop_margin_m * max(vertical_reaction_n + reaction_change[1], 0.0)
+        sides = self.cop_row_sides
+        return np.where(sides > 0, np.maximum(change - allowance, 0.0),
+                        np.where(sides < 0, np.minimum(change + allowance, 0.0), 0.0))  # fmt: skip
 
     def shifted_node_map(self, elapsed_s: float) -> np.ndarray:
         """The linear map (3 * 4 * (N-1) x (2 n_free + N n_free)) from a plan's ``[x_0; a]`` to its
@@ -277,7 +323,7 @@ def build_problem(
         if np.abs(coefficients).max() < 1e-12:
             continue
         state = np.concatenate([coefficients, np.zeros(n)])
-        state_rows.append((state, low - standing, high - standing))
+        state_rows.append((state, low + _REACH_MARGIN - standing, high - _REACH_MARGIN - standing))
 
     # Terminal capture point (divergent component of motion) inside the support.
     com_height = pendulum.com(q_star)[1]
@@ -363,6 +409,9 @@ def build_problem(
         reaction_from_acceleration=reaction_from_acceleration,
         node_rows=node_rows, node_row_indices=np.array([[row for row, *_ in rows] for rows in node_rows], dtype=int),
         row_from_dynamics=_row_from_dynamics(row_kinds, params.ankle_height_m),
+        cop_row_sides=np.array([(1.0 if value == cop_high else -1.0) if kind == "cop" else 0.0
+                                for kind, value in row_kinds]),
+        cop_margin_m=cop_margin_m,
         dynamics_constant=dynamics_constant, dynamics_from_state=dynamics_from_state,
         dynamics_from_acceleration=dynamics_from_acceleration,
     )  # fmt: skip
