@@ -45,10 +45,6 @@ _SLACK_LINEAR_WEIGHT = 1e5
 _SLACK_QUADRATIC_WEIGHT = 1e3
 _SLACK_PRIORITY = {"cop_now_m": 100.0}
 _INFINITY = 1e20
-# Kept inside the reach ranges (k, rad): the rows hold at the nodes only, and between two plans the state moves on
-# along a parabola that can pass a bound it meets again at the next node (measured: the hip angle 3e-4 rad and k1
-# 2e-4 beyond in the template, where the ranges are the robot's and are checked at every step).
-_REACH_MARGIN = 2e-3
 # How much of the CoP margin the first interval may spend should a push stop before the next plan (see
 # CondensedProblem._push_may_stop). Measured on g1 pushed backward under `full`: all of it tips the foot by 0.1 mm
 # at the push's end; half of it costs the ankle and hip strategies one bisection step (0.25 N s).
@@ -323,7 +319,7 @@ def build_problem(
         if np.abs(coefficients).max() < 1e-12:
             continue
         state = np.concatenate([coefficients, np.zeros(n)])
-        state_rows.append((state, low + _REACH_MARGIN - standing, high - _REACH_MARGIN - standing))
+        state_rows.append((state, low - standing, high - standing))
 
     # Terminal capture point (divergent component of motion) inside the support.
     com_height = pendulum.com(q_star)[1]
