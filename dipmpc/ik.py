@@ -280,6 +280,14 @@ class WholeBodyIK:
         self._multiplier_tolerance = 1e-10 * self._posture_weight
         # The joints the last closed-form step held at a bound, and whether at the upper one (reset with the workspace).
         self._no_held_joints = (np.zeros(0, dtype=int), np.zeros(0, dtype=bool))
+        # What kernels.ik_tick writes each tick: the QP (Hessian, gradient, equality and its target, box), the base
+        # elimination, the weighted tasks and their targets, and the closed form's step, base step and residuals.
+        self._work = (
+            np.zeros((n, n)), np.zeros(n), np.zeros((6, n)), np.zeros(6), np.zeros(n), np.zeros(n),
+            np.zeros((6, n + 1)), np.zeros((9, n)), np.zeros(9), np.zeros(n), np.zeros(6), np.zeros(9),
+        )  # fmt: skip
+        # Whether ticks try the closed form before ProxQP (tests turn it off to compare the two).
+        self._closed_form = True
         self._no_shift = np.zeros(3)
         self._zero_acceleration = np.zeros(model.nv)
         # accelerations(): its variables, the base and the free joints (tied arms are not variables: their
@@ -408,20 +416,28 @@ class WholeBodyIK:
             posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
         else:
             posture_step = self._standing_joints - q[self._free_q_indices]
-        low, high = self._step_box(q)
         # Eliminate the base through the left sole (module docstring): B_L⁻¹ is the sole-to-base adjoint. The last
-        # column rides along, so one product reduces the Jacobians and the desired changes together.
+        # column rides along, so one product reduces the Jacobians and the desired changes together. Most ticks'
+        # QPs are then solved exactly by a linear system or two (_closed_form_step); the first tick after a reset
+        # (or a failure) goes to ProxQP regardless, to build its workspace from a real problem.
         to_base = data.oMi[1].actInv(left_sole).toActionMatrix()
-        hessian, gradient, equality, equality_target, base, tasks, task_targets = kernels.ik_qp_terms(
-            rows, self._columns, to_base, self._task_mixing, posture_step, self._posture_weight, self._lm_damping
-        )
-        # Most ticks' QPs are solved exactly by a linear system or two. The first tick after a reset (or a failure)
-        # goes to ProxQP regardless, to build its workspace from a real problem.
+        work = self._work
+        held, at_high = self._held_joints
+        found, held, at_high = kernels.ik_tick(
+            rows, self._columns, to_base, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
+            q[self._free_q_indices], self._step_bound, self._lower_position, self._upper_position, held, at_high,
+            self._multiplier_tolerance, CLOSED_FORM_ATTEMPTS, self._initialised and self._closed_form,
+            self._task_sqrt_weights, *work,
+        )  # fmt: skip
+        hessian, gradient, equality, equality_target, low, high, base, tasks, task_targets = work[:9]
+        step, base_step, residuals = work[9:]
         joint_step = None
-        if self._initialised:
-            joint_step = self._closed_form_step(hessian, gradient, equality, equality_target, low, high)
+        if found:
+            self._held_joints = held, at_high
+            joint_step = step
         if joint_step is not None:
             status, iterations = IKStatus.SOLVED, 0
+            residuals = residuals.copy()  # the result keeps them; the workspace is the next tick's
         else:
             qp = self._qp
             if self._initialised:
@@ -439,8 +455,11 @@ class WholeBodyIK:
                 return self._fail(q, start)
             # The solver meets the box to its tolerance only; clipping makes the limits exact.
             joint_step = np.minimum(np.maximum(joint_step, low), high)
+            base_step, residuals = kernels.ik_step_result(
+                base, tasks, task_targets, joint_step, self._task_sqrt_weights
+            )
         step = self._step
-        step[:6], residuals = kernels.ik_step_result(base, tasks, task_targets, joint_step, self._task_sqrt_weights)
+        step[:6] = base_step
         step[self._joint_step_slice] = joint_step
         q_ref = pin.integrate(model, q, step)
         self._last_q_ref = q_ref
@@ -489,16 +508,6 @@ class WholeBodyIK:
             return None
         self._held_joints = held, at_high
         return step
-
-    def _step_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the free joints' ``Δq``: velocity limits times ``dt``, intersected with what keeps the joints
-        inside their position limits."""
-        position = q[self._free_q_indices]
-        # Clamping the room to the limits at zero lets a joint found outside its limits stay or move back, never
-        # further out, and keeps Δq = 0 feasible.
-        low = np.maximum(self._step_bound_low, np.minimum(self._lower_position - position, 0.0))
-        high = np.minimum(self._step_bound, np.maximum(self._upper_position - position, 0.0))
-        return low, high
 
     def _shift(self, velocity, name: str) -> np.ndarray:
         """How far a feed-forward velocity (3, m/s; ``None`` for none) moves a target over the tick (m)."""

@@ -26,6 +26,39 @@ from numba import njit
 
 
 @njit(cache=True)
+def ik_tick(
+    rows, columns, to_base, mixing, posture_step, posture_weight, lm_damping, positions, step_bound, lower_position,
+    upper_position, held, at_high, tolerance, attempts, closed_form, task_sqrt_weights, hessian, gradient, equality,
+    equality_target, low, high, base, tasks, task_targets, step, base_step, residuals,
+):
+    """One IK tick's QP (:func:`ik_qp_terms`), its box (``WholeBodyIK._step_box``), and, with ``closed_form``, its
+    solution by :func:`closed_form_step` and what follows from it (:func:`ik_step_result`), in one call.
+
+    ``positions`` (n,) are the free joints' positions, ``step_bound`` their ``|Δq|`` bounds, ``lower_position`` and
+    ``upper_position`` their limits; ``held, at_high`` the previous tick's held joints. The QP's terms, its box,
+    the step and the base's step and the residuals are written into the arrays passed after
+    ``task_sqrt_weights`` (preallocated: nothing is returned but whether the closed form found the optimum, and its
+    held joints).
+    """
+    terms = ik_qp_terms(rows, columns, to_base, mixing, posture_step, posture_weight, lm_damping)
+    hessian[:], gradient[:], equality[:], equality_target[:], base[:], tasks[:], task_targets[:] = terms
+    # Clamping the room to the limits at zero lets a joint found outside its limits stay or move back, never
+    # further out, and keeps Δq = 0 feasible.
+    for i in range(positions.size):
+        low[i] = max(-step_bound[i], min(lower_position[i] - positions[i], 0.0))
+        high[i] = min(step_bound[i], max(upper_position[i] - positions[i], 0.0))
+    if not closed_form:
+        return False, held, at_high
+    found, solution, held, at_high = closed_form_step(
+        hessian, gradient, equality, equality_target, low, high, held, at_high, tolerance, attempts
+    )
+    if found:
+        step[:] = solution
+        base_step[:], residuals[:] = ik_step_result(base, tasks, task_targets, solution, task_sqrt_weights)
+    return found, held, at_high
+
+
+@njit(cache=True)
 def ik_qp_terms(rows, columns, to_base, mixing, posture_step, posture_weight, lm_damping):
     """The IK's QP in the free joints' step, from its rows (see ``WholeBodyIK.solve``).
 

@@ -235,7 +235,7 @@ def test_closed_form_ticks_are_the_qp_optimum_and_the_limits_hold_when_proxqp_is
     robot = cached_robot("talos")
     fast = WholeBodyIK(robot, dt_s=1e-3)
     tight = WholeBodyIK(robot, dt_s=1e-3, eps_abs=1e-11, max_iterations=1000)
-    tight._closed_form_step = lambda *problem: None  # always ProxQP
+    tight._closed_form = False  # always ProxQP
     lower0, upper0 = robot.sub_coms(robot.q_standing)
     q, closed_form = robot.q_standing, 0
     for tick in range(100):
