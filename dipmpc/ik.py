@@ -745,7 +745,10 @@ class _Kinematics:
 
     def __init__(self, ik: "WholeBodyIK"):
         model, robot = ik._model, ik.robot
-        self._model, self.data, self._robot = model, model.createData(), robot
+        # The feed-forward's data: the robot loop computes these kinematics, the drifts and the inverse dynamics at
+        # the same q, one after the other, and one Pinocchio data keeps less memory in the cache than two. What is
+        # read after those passes (sole placements, Jacobians) is copied here or not touched by them.
+        self._model, self.data, self._robot = model, ik._feedforward_data, robot
         self._lower_from_com, self._lower_from_upper = ik._lower_from_com, ik._lower_from_upper
         self._trunk_frame_id = ik.trunk_frame_id
         one_dof = all(model.nqs[j] == 1 for j in range(2, model.njoints))
