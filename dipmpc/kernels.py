@@ -1,9 +1,10 @@
-"""Compiled numeric kernels of the robot loop's whole-body layer (:mod:`dipmpc.ik`).
+"""Compiled numeric kernels of the robot loop (:mod:`dipmpc.ik`, :mod:`dipmpc.controller`, the MPC's dynamics).
 
 A control tick is a few dozen small matrix operations. Written in NumPy each costs a microsecond or two of Python and
 NumPy dispatch, far more than its arithmetic, and over a 1 kHz loop they add up to most of the tick. These kernels
-do the same arithmetic as one compiled call each (Numba, LLVM), on the arrays Pinocchio fills: the IK's QP terms
-and its closed-form active-set step, and the acceleration QP's KKT solve.
+do the same arithmetic as one compiled call each (Numba, LLVM), on the arrays Pinocchio fills: the IK's QP, its box
+and its closed-form active-set step; the acceleration QP; the feed-forward's contact split; a plan's sub-CoM
+targets for the ticks until the next plan; the pendulum's dynamics along the MPC's horizon.
 
 Numba compiles a kernel the first time it is called and caches the machine code on disk: next to this file, or in
 ``NUMBA_CACHE_DIR`` (by default a ``dipmpc/numba`` folder in the user's cache directory where the package's own
@@ -31,11 +32,12 @@ def ik_tick(
     upper_position, held, at_high, tolerance, attempts, closed_form, task_sqrt_weights, hessian, gradient, equality,
     equality_target, low, high, base, tasks, task_targets, step, base_step, residuals,
 ):
-    """One IK tick's QP (:func:`ik_qp_terms`), its box (``WholeBodyIK._step_box``), and, with ``closed_form``, its
-    solution by :func:`closed_form_step` and what follows from it (:func:`ik_step_result`), in one call.
+    """One IK tick's QP (:func:`ik_qp_terms`), its box, and, with ``closed_form``, its solution by
+    :func:`closed_form_step` and what follows from it (:func:`ik_step_result`), in one call.
 
-    ``positions`` (n,) are the free joints' positions, ``step_bound`` their ``|Δq|`` bounds, ``lower_position`` and
-    ``upper_position`` their limits; ``held, at_high`` the previous tick's held joints. The QP's terms, its box,
+    ``positions`` (n,) are the free joints' positions, ``step_bound`` their ``|Δq|`` bounds (velocity limit times
+    the tick), ``lower_position`` and ``upper_position`` their limits: the box bounds each ``Δq`` by both.
+    ``held, at_high`` are the previous tick's held joints. The QP's terms, its box,
     the step and the base's step and the residuals are written into the arrays passed after
     ``task_sqrt_weights`` (preallocated: nothing is returned but whether the closed form found the optimum, and its
     held joints).
