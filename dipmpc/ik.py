@@ -658,16 +658,16 @@ class WholeBodyIK:
         pin.centerOfMass(model, data, q, v, self._zero_acceleration, True)
         com_terms = self._com_terms
         com_terms[0] = data.acom[0]
-        # centerOfMass leaves subtree accelerations in their joint's frame.
-        com_terms[1] = data.oMi[waist].rotation @ data.acom[waist]
+        # centerOfMass leaves subtree accelerations in their joint's frame (the kernel rotates it).
+        com_terms[1] = data.acom[waist]
         com_terms[2] = lower_com_acceleration
         com_terms[3] = upper_com_acceleration
         gains = self._com_gains
         if com_references is None:
-            gains[0:2] = 0.0
+            gains[0] = gains[1] = 0.0
         else:
-            com_terms[4:8] = com_references
-            gains[0:2] = com_gains
+            com_terms[4], com_terms[5], com_terms[6], com_terms[7] = com_references
+            gains[0], gains[1] = com_gains
         com_terms[8], com_terms[9] = kinematics.lower_com, kinematics.upper_com
         trunk_terms = self._trunk_terms
         trunk_terms[0] = pin.log3(kinematics.trunk_rotation.T @ self.trunk_rotation_reference)
@@ -681,9 +681,9 @@ class WholeBodyIK:
         columns = self._acceleration_columns
         solution = kernels.acceleration_solve(
             kinematics.tasks, kinematics.soles, columns, self._acceleration_task_weights,
-            self._acceleration_regularisation, self._posture_weight, v, com_terms, gains, trunk_terms,
-            np.asarray(trunk_gains, dtype=float), kinematics.posture_difference, np.asarray(posture_gains, dtype=float),
-            drifts,
+            self._acceleration_regularisation, self._posture_weight, v, com_terms, data.oMi[waist].rotation, gains,
+            trunk_terms, trunk_gains[0], trunk_gains[1], kinematics.posture_difference, posture_gains[0],
+            posture_gains[1], drifts,
         )  # fmt: skip
         if not math.isfinite(solution @ solution):
             raise np.linalg.LinAlgError("Singular matrix")

@@ -147,8 +147,8 @@ def closed_form_step(hessian, gradient, equality, equality_target, low, high, he
 
 @njit(cache=True)
 def acceleration_solve(
-    tasks, soles, columns, task_weights, regularisation, posture_weight, v, com_terms, com_gains, trunk_terms,
-    trunk_gains, posture_difference, posture_gains, sole_drifts,
+    tasks, soles, columns, task_weights, regularisation, posture_weight, v, com_terms, upper_rotation, com_gains,
+    trunk_terms, trunk_stiffness, trunk_damping, posture_difference, posture_stiffness, posture_damping, sole_drifts,
 ):
     """The acceleration QP's targets and KKT solution (see ``WholeBodyIK.accelerations``).
 
@@ -157,14 +157,15 @@ def acceleration_solve(
         columns: The variables' columns of v: the base and the free joints (m,).
         task_weights: Per task row (9,); ``regularisation`` per variable (m,); ``posture_weight``.
         v: The velocity (nv).
-        com_terms: Rows (8 x 3): the whole-body CoM's drift and the upper CoM's (world frame), the lower and upper
-            CoM accelerations asked for, the positions and the rates they should have, and their actual positions
-            (the rates come from ``tasks @ v``): ``drift_com, drift_upper, acc_lower, acc_upper, ref_lower,
-            ref_upper, rate_lower, rate_upper`` then ``now_lower, now_upper`` (10 x 3 in all).
+        com_terms: Rows (10 x 3): the whole-body CoM's drift (world frame) and the upper CoM's (in the frame
+            ``upper_rotation`` turns into the world's), the lower and upper CoM accelerations asked for, the
+            positions and the rates they should have, and their actual positions (the rates come from
+            ``tasks @ v``): ``drift_com, drift_upper, acc_lower, acc_upper, ref_lower, ref_upper, rate_lower,
+            rate_upper, now_lower, now_upper``.
         com_gains: ``(stiffness, damping, lower_from_com, lower_from_upper)``: the pull onto the references
             (1/s², 1/s) and the masses' ratios that give the lower CoM from the whole and the upper.
         trunk_terms: Rows (3 x 3): the trunk's orientation error (rad), angular velocity and drift, trunk frame.
-        trunk_gains, posture_gains: ``(stiffness 1/s², damping 1/s)`` each.
+        trunk_stiffness, trunk_damping, posture_stiffness, posture_damping: The PD gains (1/s², 1/s).
         posture_difference: ``q_standing ⊖ q`` of the joints (nv - 6,).
         sole_drifts: The soles' ``J̇ v`` (12,).
 
@@ -173,15 +174,16 @@ def acceleration_solve(
     """
     stiffness, damping, lower_from_com, lower_from_upper = com_gains[0], com_gains[1], com_gains[2], com_gains[3]
     rates = tasks[0:6] @ v
+    upper_drifts = upper_rotation @ com_terms[1]
     targets = np.empty(9)
     for axis in range(3):
-        upper_drift = com_terms[1, axis]
+        upper_drift = upper_drifts[axis]
         lower_drift = lower_from_com * com_terms[0, axis] - lower_from_upper * upper_drift
         targets[axis] = (com_terms[2, axis] - lower_drift + stiffness * (com_terms[4, axis] - com_terms[8, axis])
                          + damping * (com_terms[6, axis] - rates[axis]))  # fmt: skip
         targets[3 + axis] = (com_terms[3, axis] - upper_drift + stiffness * (com_terms[5, axis] - com_terms[9, axis])
                              + damping * (com_terms[7, axis] - rates[3 + axis]))  # fmt: skip
-        targets[6 + axis] = (trunk_gains[0] * trunk_terms[0, axis] - trunk_gains[1] * trunk_terms[1, axis]
+        targets[6 + axis] = (trunk_stiffness * trunk_terms[0, axis] - trunk_damping * trunk_terms[1, axis]
                              - trunk_terms[2, axis])  # fmt: skip
     m = columns.size
     variables = np.ascontiguousarray(tasks[:, columns])
@@ -198,7 +200,7 @@ def acceleration_solve(
     # The posture pulls the joints only (the base's regularisation targets zero).
     for i in range(6, m):
         joint = columns[i] - 6
-        right[i] += posture_weight * (posture_gains[0] * posture_difference[joint] - posture_gains[1] * v[6 + joint])
+        right[i] += posture_weight * (posture_stiffness * posture_difference[joint] - posture_damping * v[6 + joint])
     right[m:] = -sole_drifts
     try:
         solution = np.linalg.solve(kkt, right)
