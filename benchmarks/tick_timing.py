@@ -14,7 +14,10 @@ stall calls by a scheduler slice, ~4 ms); set ``OPENBLAS_NUM_THREADS`` to measur
 
 Targets (issue 6), talos: MPC-tick median <= 1 ms, mean tick <= 300 µs, controller + simulation >= 3x real time.
 
-    python benchmarks/tick_timing.py [--robots talos g1] [--runs 3] [--json FILE]
+    python benchmarks/tick_timing.py [--robots talos g1] [--runs 3] [--json FILE] [--stages]
+
+``--stages`` adds one instrumented run per robot that times each stage of a tick (pendulum state, MPC, the plan's
+sub-CoM targets, kinematics, IK, acceleration QP, inverse dynamics, foot hold, the simulation step).
 """
 
 from __future__ import annotations
@@ -92,6 +95,8 @@ def main(argv=None) -> int:
     parser.add_argument("--robots", nargs="+", default=["talos", "g1"])
     parser.add_argument("--runs", type=int, default=3, help="runs per robot (interleaved between robots)")
     parser.add_argument("--json", type=Path, help="write one row per robot to this JSON file")
+    parser.add_argument("--stages", action="store_true",
+                        help="after the timed runs, one instrumented run per robot: the time of each stage of a tick")  # fmt: skip
     args = parser.parse_args(argv)
     robots = {name: dipmpc.load_robot(name) for name in args.robots}
     simulations = {name: Simulation(robot, TICK_S) for name, robot in robots.items()}
@@ -113,7 +118,12 @@ def main(argv=None) -> int:
             row[f"{key}_range"] = [float(min(values)), float(max(values))]
         row["targets"] = TARGETS.get(name)
         rows.append(row)
+    if args.stages:
+        for row in rows:
+            row["stages"] = stage_times(robots[row["robot"]], simulations[row["robot"]])
     print_table(rows)
+    if args.stages:
+        print_stages(rows)
     for row in rows:
         if not row["survived"]:
             print(f"{row['robot']} fell or stepped in a run: its ticks include holding ones")
@@ -135,6 +145,67 @@ def main(argv=None) -> int:
         write_json_atomic(args.json, rows)
         print(f"wrote {args.json}")
     return 0
+
+
+def stage_times(robot: dipmpc.Humanoid, simulation: Simulation) -> dict:
+    """One run with each stage of the loop timed: per stage, its calls, median per call and mean per tick (µs).
+
+    The stages are wrapped on the instances (a fraction of a µs each), so this run is not the timed ones above.
+    """
+    controller = BalanceController(robot, "full", tick_s=TICK_S, mpc_every=MPC_EVERY)
+    times: dict[str, list[float]] = {}
+
+    def timed(owner, method: str, stage: str) -> None:
+        inner = getattr(owner, method)
+        times[stage] = calls = []
+
+        def wrapper(*args, **kwargs):
+            start = time.perf_counter()
+            result = inner(*args, **kwargs)
+            calls.append(time.perf_counter() - start)
+            return result
+
+        setattr(owner, method, wrapper)
+
+    ik = controller.ik
+    stages = [
+        (controller.robot, "pendulum_state", "pendulum state (planning ticks)"),
+        (controller.mpc, "solve", "MPC (both planes)"),
+        (controller, "_planned_sub_coms", "plan's sub-CoM targets"),
+        (ik, "shared_kinematics", "kinematics at the measured q"),
+        (ik, "solve", "whole-body IK"),
+        (ik, "accelerations", "acceleration QP"),
+        (ik, "feedforward", "inverse dynamics and contacts"),
+        (ik, "foot_hold", "foot hold"),
+        (controller, "step", "controller tick (all of the above)"),
+        (simulation, "step", "simulation step"),
+    ]
+    for owner, method, stage in stages:
+        timed(owner, method, stage)
+    try:
+        simulation.reset()
+        simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
+        force_n = PUSH_FRACTION_OF_ANKLE_BOUND * ankle_bound_ns(push_geometry(robot, "forward"), PUSH_S) / PUSH_S
+        ticks = round((STAND_S + PUSH_S + AFTER_S) / TICK_S)
+        for tick in range(ticks):
+            if tick == round(STAND_S / TICK_S):
+                simulation.push(np.array([force_n, 0.0, 0.0]), PUSH_S)
+            command = controller.step(simulation.q, simulation.v)
+            simulation.step(command.tau_ff, command.q_ref, command.v_ref)
+    finally:
+        for owner, method, _ in stages:
+            delattr(owner, method)  # the class's method again
+    return {stage: {"calls": len(calls), "median_us": float(np.median(calls) * 1e6) if calls else 0.0,
+                    "per_tick_us": float(np.sum(calls) / ticks * 1e6)}
+            for stage, calls in times.items()}  # fmt: skip
+
+
+def print_stages(rows) -> None:
+    for row in rows:
+        print(f"\n{row['robot']}: stages of the loop (one instrumented run; µs)")
+        print(f"  {'stage':<38} {'calls':>6} {'median/call':>12} {'mean/tick':>10}")
+        for stage, timing in row["stages"].items():
+            print(f"  {stage:<38} {timing['calls']:>6} {timing['median_us']:>12.1f} {timing['per_tick_us']:>10.1f}")
 
 
 def print_table(rows) -> None:
