@@ -96,7 +96,7 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=3, help="runs per robot (interleaved between robots)")
     parser.add_argument("--json", type=Path, help="write one row per robot to this JSON file")
     parser.add_argument("--stages", action="store_true",
-                        help="after the timed runs, one instrumented run per robot: the time of each stage of a tick")  # fmt: skip
+                        help="after the timed runs, one instrumented run per robot timing each stage of a tick")
     args = parser.parse_args(argv)
     robots = {name: dipmpc.load_robot(name) for name in args.robots}
     simulations = {name: Simulation(robot, TICK_S) for name, robot in robots.items()}
