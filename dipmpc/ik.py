@@ -251,8 +251,8 @@ class WholeBodyIK:
         contiguous = np.array_equal(free_q_indices, np.arange(free_q_indices[0], free_q_indices[0] + n))
         self._free_q_indices = slice(free_q_indices[0], free_q_indices[0] + n) if contiguous else free_q_indices
         # With one-dof joints only, q ⊖ q_standing is a plain difference of angles: skip pin.difference.
-        one_dof = all(model.nqs[j] == 1 for j in range(2, model.njoints))
-        self._standing_joints = robot.q_standing[self._free_q_indices].copy() if one_dof else None
+        self._one_dof_joints = all(model.nqs[j] == 1 for j in range(2, model.njoints))
+        self._standing_joints = robot.q_standing[self._free_q_indices].copy() if self._one_dof_joints else None
         weights = self.weights
         total_kg, upper_kg, lower_kg = robot.total_mass_kg, robot.upper_mass_kg, robot.lower_mass_kg
         # lower = (M com - m_u upper) / m_l, and back: com = (m_l lower + m_u upper) / M.
@@ -751,8 +751,7 @@ class _Kinematics:
         self._model, self.data, self._robot = model, ik._feedforward_data, robot
         self._lower_from_com, self._lower_from_upper = ik._lower_from_com, ik._lower_from_upper
         self._trunk_frame_id = ik.trunk_frame_id
-        one_dof = all(model.nqs[j] == 1 for j in range(2, model.njoints))
-        self._standing_joints = robot.q_standing[7:].copy() if one_dof else None
+        self._standing_joints = robot.q_standing[7:].copy() if ik._one_dof_joints else None
         self._key: bytes | None = None
         self.tasks = np.zeros((9, model.nv))
         self.soles = np.zeros((12, model.nv))

@@ -25,6 +25,11 @@ if "NUMBA_CACHE_DIR" not in os.environ and not os.access(Path(__file__).parent, 
 import numpy as np
 from numba import njit
 
+from .mapping import planar_sub_coms
+
+# The inverse map of one plane, compiled for planned_sub_coms: one formula, in dipmpc.mapping.
+_planar_sub_coms = njit(cache=True)(planar_sub_coms)
+
 
 @njit(cache=True)
 def ik_tick(
@@ -265,14 +270,13 @@ def planned_sub_coms(initial, rates, accelerations, after_s, l1_m, ankle_horizon
     for tick in range(count):
         t = after_s[tick]
         for plane in range(2):
-            coordinates = initial[plane] + rates[plane] * t + 0.5 * accelerations[plane] * t * t
-            theta1, theta2, d1, d2 = coordinates[0], coordinates[1], coordinates[2], coordinates[3]
-            sin1, cos1, sin2, cos2 = np.sin(theta1), np.cos(theta1), np.sin(theta2), np.cos(theta2)
-            positions[tick, 0, plane] = ankle_horizontal_m[plane] + d1 * sin1
-            positions[tick, 1, plane] = ankle_horizontal_m[plane] + l1_m[plane] * sin1 + d2 * sin2
+            q = initial[plane] + rates[plane] * t + 0.5 * accelerations[plane] * t * t
+            (lower_h, lower_v), (upper_h, upper_v) = _planar_sub_coms(
+                q[0], q[1], q[2], q[3], l1_m[plane], ankle_horizontal_m[plane], ankle_vertical_m[plane]
+            )
+            positions[tick, 0, plane], positions[tick, 1, plane] = lower_h, upper_h
             if plane == 0:
-                positions[tick, 0, 2] = ankle_vertical_m[0] + d1 * cos1
-                positions[tick, 1, 2] = ankle_vertical_m[0] + l1_m[0] * cos1 + d2 * cos2
+                positions[tick, 0, 2], positions[tick, 1, 2] = lower_v, upper_v
     steps = positions[1:] - positions[:-1]
     return positions, steps, steps / tick_s, (steps[1:] - steps[:-1]) / (tick_s * tick_s)
 
