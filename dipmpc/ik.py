@@ -29,11 +29,13 @@ then
 - the box merges the joint position limits (``q + Δq`` stays inside) and the URDF velocity limits
   (``|Δq| <= v_max Δt``).
 
-Most ticks' QPs are solved exactly by one KKT system, one LU: the equality-constrained optimum with the joints that
-stand at a bound held there, found by a short active-set search that starts from the previous tick's
-(``WholeBodyIK._closed_form_step``). When that does not find the optimum, ProxQP's dense backend solves the QP; its
-workspace is built once, then updated and warm-started from its previous solution. With the arms tied the arm joints
-are not variables at all, so they keep their angles exactly. In a robot loop::
+Most ticks' QPs are solved exactly by one equality-constrained solve: the optimum with the joints that stand at a
+bound held there, found by a short active-set search that starts from the previous tick's
+(``WholeBodyIK._closed_form_step``). The Hessian is the damping plus the nine task rows, so that solve takes two
+small Cholesky factorisations rather than a dense KKT system (:func:`dipmpc.kernels.low_rank_equality_qp`). When
+that does not find the optimum, ProxQP's dense backend solves the QP; its workspace is built once, then updated and
+warm-started from its previous solution. With the arms tied the arm joints are not variables at all, so they keep
+their angles exactly. In a robot loop::
 
     ik = WholeBodyIK(robot)                                   # soles held where they are at the standing posture
     lower, upper = robot.sub_coms_from_pendulum(sagittal_ref, frontal_ref)
@@ -178,7 +180,7 @@ class FeedForward:
 
 
 CLOSED_FORM_ATTEMPTS = 4
-"""KKT systems a tick may try before leaving its QP to ProxQP (see ``WholeBodyIK._closed_form_step``)."""
+"""Sets of held joints a tick may try before leaving its QP to ProxQP (see ``WholeBodyIK._closed_form_step``)."""
 
 MAX_INNER_ITERATIONS = 30
 """Cap of ProxQP's inner iterations per outer one; a tick usually needs 1-10 iterations in all."""
@@ -292,13 +294,12 @@ class WholeBodyIK:
         self._zero_acceleration = np.zeros(model.nv)
         # accelerations(): its variables, the base and the free joints (tied arms are not variables: their
         # acceleration is zero), as columns of v and as entries of the joints' posture; the task weights per row;
-        # the regularisation of the base (a tiny one) and of the joints (the posture weight); the KKT buffers.
+        # the regularisation of the base (a tiny one) and of the joints (the posture weight).
         self._acceleration_columns = np.concatenate((np.arange(6), self.free_v_indices))
         self._acceleration_task_weights = np.repeat(
             [weights.lower_com_per_m2, weights.upper_com_per_m2, weights.trunk_per_rad2], 3
         )
-        self._acceleration_regularisation = np.full(6 + n, self._posture_weight)
-        self._acceleration_regularisation[:6] = 1e-6
+        self._acceleration_regularisation = (1e-6, self._posture_weight)
         self._sole_drifts = np.zeros(12)
         self._com_terms, self._trunk_terms = np.zeros((10, 3)), np.zeros((3, 3))
         self._com_gains = np.array([0.0, 0.0, self._lower_from_com, self._lower_from_upper])
@@ -416,15 +417,14 @@ class WholeBodyIK:
             posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
         else:
             posture_step = self._standing_joints - q[self._free_q_indices]
-        # Eliminate the base through the left sole (module docstring): B_L⁻¹ is the sole-to-base adjoint. The last
-        # column rides along, so one product reduces the Jacobians and the desired changes together. Most ticks'
-        # QPs are then solved exactly by a linear system or two (_closed_form_step); the first tick after a reset
-        # (or a failure) goes to ProxQP regardless, to build its workspace from a real problem.
-        to_base = data.oMi[1].actInv(left_sole).toActionMatrix()
+        # The kernel eliminates the base through the left sole (module docstring; B_L⁻¹ is the inverse adjoint of the
+        # sole's base columns). The last column rides along, so one product reduces the Jacobians and the desired
+        # changes together. Most ticks' QPs are then solved exactly (_closed_form_step); the first tick after a
+        # reset (or a failure) goes to ProxQP regardless, to build its workspace from a real problem.
         work = self._work
         held, at_high = self._held_joints
         found, held, at_high = kernels.ik_tick(
-            rows, self._columns, to_base, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
+            rows, self._columns, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
             q[self._free_q_indices], self._step_bound, self._lower_position, self._upper_position, held, at_high,
             self._multiplier_tolerance, CLOSED_FORM_ATTEMPTS, self._initialised and self._closed_form,
             self._task_sqrt_weights, *work,
@@ -478,7 +478,8 @@ class WholeBodyIK:
 
     def _closed_form_step(
         self,
-        hessian: np.ndarray,
+        tasks: np.ndarray,
+        damping: float,
         gradient: np.ndarray,
         equality: np.ndarray,
         equality_target: np.ndarray,
@@ -487,21 +488,21 @@ class WholeBodyIK:
     ) -> np.ndarray | None:
         r"""The tick's exact QP solution when a few linear solves find it, else ``None`` (ProxQP's turn).
 
-        A short primal-dual active-set search. With a set of joints held at one of their bounds, the QP
-        :math:`\min \tfrac12 x^T H x + g^T x` s.t. :math:`A x = b`, :math:`x_h = \text{bound}_h` is one KKT system,
-        :math:`[[H, A^T, E^T], [A, 0, 0], [E, 0, 0]] [x; y; z] = [-g; b; \text{bound}_h]` (``H`` is positive
-        definite; ``A``, the right sole's reduced rows, has full rank unless the right leg is singular, which the LU
-        reports). Its solution is the optimum of the whole convex QP when every other joint is strictly inside the
-        box and each held joint's multiplier ``z`` pushes against its bound (``z >= 0`` at an upper bound, ``<= 0`` at
-        a lower one, to a tolerance worth 1e-10 rad): the KKT conditions. The search starts from the previous tick's
-        held joints (a joint standing at its position limit, like TALOS's grippers, stays held); if they no longer
-        fit, from none, then it releases the joints pulling away from their bound and holds those that left the box;
-        after :data:`CLOSED_FORM_ATTEMPTS` systems it gives up. Exact rather than to ProxQP's tolerance, and no
-        iterations. Step units: rad (m for prismatic joints).
+        The QP is :math:`\min \tfrac12 x^T H x + g^T x` s.t. :math:`A x = b` and the box, with :math:`H = T^T T +
+        \mu I` (``tasks`` T, 9 x n, and ``damping`` μ > 0). A short primal-dual active-set search: with a set of
+        joints held at one of their bounds, :math:`x_h = \text{bound}_h`, what is left is an equality-constrained QP
+        in the other joints, solved exactly (``A``, the right sole's reduced rows, has full rank unless the right
+        leg is singular, which the solve reports). Its solution is the optimum of the whole convex QP when every
+        other joint is strictly inside the box and each held joint's multiplier ``z`` pushes against its bound (``z
+        >= 0`` at an upper bound, ``<= 0`` at a lower one, to a tolerance worth 1e-10 rad): the KKT conditions. The
+        search starts from the previous tick's held joints (a joint standing at its position limit, like TALOS's
+        grippers, stays held); if they no longer fit, from none, then it releases the joints pulling away from their
+        bound and holds those that left the box; after :data:`CLOSED_FORM_ATTEMPTS` sets it gives up. Exact
+        rather than to ProxQP's tolerance, and no iterations. Step units: rad (m for prismatic joints).
         """
         held, at_high = self._held_joints
         found, step, held, at_high = kernels.closed_form_step(
-            hessian, gradient, equality, equality_target, low, high, held, at_high, self._multiplier_tolerance,
+            tasks, damping, gradient, equality, equality_target, low, high, held, at_high, self._multiplier_tolerance,
             CLOSED_FORM_ATTEMPTS,
         )  # fmt: skip
         if not found:
@@ -677,11 +678,11 @@ class WholeBodyIK:
         left, right = self.robot.sole_frame_ids
         drifts[:6] = pin.getFrameClassicalAcceleration(model, data, left, pin.LOCAL_WORLD_ALIGNED).vector
         drifts[6:] = pin.getFrameClassicalAcceleration(model, data, right, pin.LOCAL_WORLD_ALIGNED).vector
-        # The KKT system [[H, Cᵀ], [C, 0]] [a; λ] = [g; -J̇_f v] in the m variables (all of v unless arms are tied).
+        # The QP in the m variables (all of v unless arms are tied), the soles' constraints J_f a = -J̇_f v exact.
         columns = self._acceleration_columns
         solution = kernels.acceleration_solve(
             kinematics.tasks, kinematics.soles, columns, self._acceleration_task_weights,
-            self._acceleration_regularisation, self._posture_weight, v, com_terms, data.oMi[waist].rotation, gains,
+            *self._acceleration_regularisation, self._posture_weight, v, com_terms, data.oMi[waist].rotation, gains,
             trunk_terms, trunk_gains[0], trunk_gains[1], kinematics.posture_difference, posture_gains[0],
             posture_gains[1], drifts,
         )  # fmt: skip

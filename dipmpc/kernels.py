@@ -33,7 +33,7 @@ _planar_sub_coms = njit(cache=True)(planar_sub_coms)
 
 @njit(cache=True)
 def ik_tick(
-    rows, columns, to_base, mixing, posture_step, posture_weight, lm_damping, positions, step_bound, lower_position,
+    rows, columns, mixing, posture_step, posture_weight, lm_damping, positions, step_bound, lower_position,
     upper_position, held, at_high, tolerance, attempts, closed_form, task_sqrt_weights, hessian, gradient, equality,
     equality_target, low, high, base, tasks, task_targets, step, base_step, residuals,
 ):
@@ -45,99 +45,100 @@ def ik_tick(
     ``held, at_high`` are the previous tick's held joints. The QP's terms, its box,
     the step and the base's step and the residuals are written into the arrays passed after
     ``task_sqrt_weights`` (preallocated: nothing is returned but whether the closed form found the optimum, and its
-    held joints).
+    held joints). The dense Hessian, which only ProxQP needs, is written only when the closed form did not answer.
     """
-    terms = ik_qp_terms(rows, columns, to_base, mixing, posture_step, posture_weight, lm_damping)
-    hessian[:], gradient[:], equality[:], equality_target[:], base[:], tasks[:], task_targets[:] = terms
+    terms = ik_qp_terms(rows, columns, mixing, posture_step, posture_weight, lm_damping)
+    damping, gradient[:], equality[:], equality_target[:], base[:], tasks[:], task_targets[:] = terms
     # Clamping the room to the limits at zero lets a joint found outside its limits stay or move back, never
     # further out, and keeps Δq = 0 feasible.
     for i in range(positions.size):
         low[i] = max(-step_bound[i], min(lower_position[i] - positions[i], 0.0))
         high[i] = min(step_bound[i], max(upper_position[i] - positions[i], 0.0))
-    if not closed_form:
-        return False, held, at_high
-    found, solution, held, at_high = closed_form_step(
-        hessian, gradient, equality, equality_target, low, high, held, at_high, tolerance, attempts
-    )
-    if found:
-        step[:] = solution
-        base_step[:], residuals[:] = ik_step_result(base, tasks, task_targets, solution, task_sqrt_weights)
-    return found, held, at_high
+    if closed_form:
+        found, solution, held, at_high = closed_form_step(
+            tasks, damping, gradient, equality, equality_target, low, high, held, at_high, tolerance, attempts
+        )
+        if found:
+            step[:] = solution
+            base_step[:], residuals[:] = ik_step_result(base, tasks, task_targets, solution, task_sqrt_weights)
+            return True, held, at_high
+    hessian[:] = tasks.T @ tasks
+    for i in range(hessian.shape[0]):
+        hessian[i, i] += damping
+    return False, held, at_high
 
 
 @njit(cache=True)
-def ik_qp_terms(rows, columns, to_base, mixing, posture_step, posture_weight, lm_damping):
+def ik_qp_terms(rows, columns, mixing, posture_step, posture_weight, lm_damping):
     """The IK's QP in the free joints' step, from its rows (see ``WholeBodyIK.solve``).
 
     Args:
         rows: The 21 rows (whole CoM, upper CoM, trunk, left sole, right sole) over the columns base (6), joints,
             and last the rows' desired change: 21 x (nv + 1).
         columns: The free joints' columns of ``rows`` followed by the last one (n + 1,).
-        to_base: Left-sole-to-base adjoint, ``B_L⁻¹`` (6 x 6).
         mixing: Maps rows 0-8 onto the weighted tasks (9 x 9).
         posture_step: The free joints' ``q_standing ⊖ q`` (n,).
         posture_weight, lm_damping: The posture weight and the Levenberg-Marquardt damping per unit of task cost.
 
     Returns:
-        ``(hessian (n x n), gradient (n,), equality (6 x n), equality_target (6,), base (6 x (n + 1)), tasks
-        (9 x n), task_targets (9,))``: the base's step is ``base[:, -1] - base[:, :-1] @ x`` for a joint step ``x``.
+        ``(damping, gradient (n,), equality (6 x n), equality_target (6,), base (6 x (n + 1)), tasks (9 x n),
+        task_targets (9,))``: the Hessian is ``tasksᵀ tasks + damping I``, and the base's step is
+        ``base[:, -1] - base[:, :-1] @ x`` for a joint step ``x``.
     """
-    augmented = np.ascontiguousarray(rows[:, columns])
-    base = to_base @ np.ascontiguousarray(augmented[9:15])
-    reduced = augmented - np.ascontiguousarray(rows[:, :6]) @ base
+    base, reduced = _through_left_sole(np.ascontiguousarray(rows[:, :6]), np.ascontiguousarray(rows[:, columns]), 9)
     n = columns.size - 1
     weighted = mixing @ np.ascontiguousarray(reduced[0:9])
     tasks = np.ascontiguousarray(weighted[:, :n])
     task_targets = weighted[:, n].copy()
-    hessian = tasks.T @ tasks
-    diagonal = posture_weight + lm_damping * (task_targets @ task_targets)
-    for i in range(n):
-        hessian[i, i] += diagonal
+    damping = posture_weight + lm_damping * (task_targets @ task_targets)
     gradient = -(tasks.T @ task_targets) - posture_weight * posture_step
     equality = np.ascontiguousarray(reduced[15:21, :n])
     equality_target = reduced[15:21, n].copy()
-    return hessian, gradient, equality, equality_target, base, tasks, task_targets
+    return damping, gradient, equality, equality_target, base, tasks, task_targets
 
 
 @njit(cache=True)
-def closed_form_step(hessian, gradient, equality, equality_target, low, high, held, at_high, tolerance, attempts):
-    """The QP's exact solution by a short primal-dual active-set search (see ``WholeBodyIK._closed_form_step``).
+def closed_form_step(tasks, damping, gradient, equality, equality_target, low, high, held, at_high, tolerance, attempts):
+    """The exact solution of the IK's QP by a short primal-dual active-set search (see
+    ``WholeBodyIK._closed_form_step``): ``min ½ xᵀ (tasksᵀ tasks + damping I) x + gradientᵀ x`` subject to
+    ``equality x = equality_target`` and ``low <= x <= high``.
 
-    Returns ``(found, step, held, at_high)``: whether it found the optimum within ``attempts`` KKT systems, the
-    step (n,), and the joints held at a bound (int indices; ``at_high`` where at the upper one).
+    Each guess of the joints held at a bound leaves an equality-constrained QP in the other joints, whose Hessian
+    is still ``damping I`` plus the tasks' few rows: :func:`low_rank_equality_qp` solves it without forming it.
+    Returns ``(found, step, held, at_high)``: whether it found the optimum within ``attempts`` guesses, the step
+    (n,), and the joints held at a bound (int indices; ``at_high`` where at the upper one).
     """
-    n = hessian.shape[0]
+    n = gradient.size
     no_held, no_high = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_)
     for attempt in range(attempts):
-        size = n + 6 + held.size
-        system = np.zeros((size, size))
-        system[:n, :n] = hessian
-        system[:n, n : n + 6] = equality.T
-        system[n : n + 6, :n] = equality
-        right = np.empty(size)
-        right[:n] = -gradient
-        right[n : n + 6] = equality_target
-        bounds = np.empty(held.size)
+        is_free = np.ones(n, dtype=np.bool_)
+        step = np.zeros(n)
         for k in range(held.size):
-            bounds[k] = high[held[k]] if at_high[k] else low[held[k]]
-            system[n + 6 + k, held[k]] = 1.0
-            system[held[k], n + 6 + k] = 1.0
-            right[n + 6 + k] = bounds[k]
-        try:
-            solution = np.linalg.solve(system, right)
-        except Exception:  # noqa: BLE001 singular: a straight leg, or a held joint that the equality pins too
+            is_free[held[k]] = False
+            step[held[k]] = high[held[k]] if at_high[k] else low[held[k]]
+        free = np.flatnonzero(is_free)
+        free_tasks = np.ascontiguousarray(tasks[:, free])
+        free_equality = np.ascontiguousarray(equality[:, free])
+        # The held joints' part of the cost's slope and of the equality, moved to the free joints' side.
+        held_tasks = tasks @ step
+        linear = -(gradient[free] + free_tasks.T @ held_tasks)
+        solved, free_step, multipliers = low_rank_equality_qp(
+            damping, free_tasks, linear, free_equality, equality_target - equality @ step
+        )
+        if not solved:  # a straight leg, or a held joint that the equality pins too
             return False, np.zeros(n), held, at_high
-        step = solution[:n].copy()
+        step[free] = free_step
         # Comparisons with NaN are false: a non-finite step is never inside.
         inside = (step > low) & (step < high)
         pushing = np.empty(held.size, dtype=np.bool_)
-        for k in range(held.size):
-            inside[held[k]] = True  # held joints are judged by their multipliers
-            multiplier = solution[n + 6 + k]
-            pushing[k] = multiplier >= -tolerance if at_high[k] else multiplier <= tolerance
-        if inside.all() and pushing.all():
+        if held.size:
+            # A held joint's multiplier z closes its row of the stationarity H x + g + Eᵀ y + z = 0.
+            stationarity = damping * step + tasks.T @ (tasks @ step) + gradient + equality.T @ multipliers
             for k in range(held.size):
-                step[held[k]] = bounds[k]  # exactly on the bound, not a rounding off it
+                inside[held[k]] = True  # held joints are judged by their multipliers
+                multiplier = -stationarity[held[k]]
+                pushing[k] = multiplier >= -tolerance if at_high[k] else multiplier <= tolerance
+        if inside.all() and pushing.all():
             return True, step, held, at_high
         if attempt == 0 and held.size:
             # The previous tick's set no longer fits: start again from the problem without the box.
@@ -151,16 +152,129 @@ def closed_form_step(hessian, gradient, equality, equality_target, low, high, he
 
 
 @njit(cache=True)
+def _through_left_sole(base_columns, rest, left):
+    """Eliminate the floating base's six variables through the left sole's rows.
+
+    Each row ``i`` reads ``base_columns[i] @ a_b + rest[i, :-1] @ a_j = rest[i, -1]`` (base and joint variables, and
+    the right-hand side); rows ``left .. left + 5`` are the left sole's, which fix the base's variables given the
+    joints': ``a_b = elimination[:, -1] - elimination[:, :-1] @ a_j``. Returns ``(elimination (6 x (n + 1)),
+    reduced (r x (n + 1)))``, the rows in the joints alone (the left sole's become zero).
+    """
+    elimination = _base_block_inverse(base_columns[left : left + 6]) @ np.ascontiguousarray(rest[left : left + 6])
+    return elimination, rest - base_columns @ elimination
+
+
+@njit(cache=True)
+def _base_block_inverse(block):
+    """The inverse of a frame Jacobian's free-flyer columns (6 x 6).
+
+    With the base's velocity in its own frame, those columns are ``[[A, B], [0, A]]`` with ``A`` a rotation, in the
+    frame's local axes (an adjoint) or its world-aligned ones alike; their inverse is
+    ``[[Aᵀ, -Aᵀ B Aᵀ], [0, Aᵀ]]``.
+    """
+    transposed = np.ascontiguousarray(block[0:3, 0:3].T)
+    inverse = np.zeros((6, 6))
+    inverse[0:3, 0:3] = transposed
+    inverse[3:6, 3:6] = transposed
+    inverse[0:3, 3:6] = -(transposed @ np.ascontiguousarray(block[0:3, 3:6]) @ transposed)
+    return inverse
+
+
+@njit(cache=True)
+def low_rank_equality_qp(damping, rows, linear, equality, equality_target):
+    """Solve ``min ½ xᵀ (damping I + rowsᵀ rows) x - linearᵀ x`` subject to ``equality x = equality_target``.
+
+    The Hessian of the IK's QPs is the damping plus a few task rows (r of them, against n variables): by the
+    Woodbury identity ``H⁻¹ = (I - Rᵀ (damping I + R Rᵀ)⁻¹ R) / damping``, so solving takes two Cholesky
+    factorisations, of r x r and of the k x k Schur complement of the k equality rows, and products with R and the
+    equality, where a dense KKT system of n + k unknowns would cost ~(n + k)³ (measured: 50 unknowns, 16 µs; this,
+    a few). Returns ``(solved, x (n,), y (k,))`` with ``H x + equalityᵀ y = linear``; not ``solved`` when the
+    equality rows are (nearly) dependent or a number is not finite.
+    """
+    r, n = rows.shape
+    k = equality.shape[0]
+    small = rows @ rows.T
+    for i in range(r):
+        small[i, i] += damping
+    solved, factor = _cholesky(small)
+    if not solved:
+        return False, np.zeros(n), np.zeros(k)
+    # H⁻¹ [linear, equalityᵀ] in one pass.
+    right = np.empty((n, k + 1))
+    right[:, 0] = linear
+    right[:, 1:] = equality.T
+    projected = rows @ right
+    _cholesky_solve(factor, projected)
+    inverse = (right - rows.T @ projected) / damping
+    to_multipliers = np.ascontiguousarray(inverse[:, 1:])
+    schur = equality @ to_multipliers
+    solved, schur_factor = _cholesky(0.5 * (schur + schur.T))
+    if not solved:
+        return False, np.zeros(n), np.zeros(k)
+    unconstrained = inverse[:, 0].copy()
+    multipliers = (equality @ unconstrained - equality_target).reshape(k, 1)
+    _cholesky_solve(schur_factor, multipliers)
+    multipliers = multipliers.ravel()
+    return True, unconstrained - to_multipliers @ multipliers, multipliers
+
+
+# A pivot below this share of its diagonal entry makes a matrix singular for _cholesky: the systems it factorises
+# are well conditioned unless a leg is straight, and a straight leg is better left to ProxQP.
+_PIVOT_SHARE = 1e-12
+
+
+@njit(cache=True)
+def _cholesky(matrix):
+    """The lower Cholesky factor of a small symmetric positive definite matrix: ``(True, L)``, or ``(False, _)``
+    when a pivot is not positive (or not finite)."""
+    n = matrix.shape[0]
+    factor = np.zeros((n, n))
+    for j in range(n):
+        pivot = matrix[j, j]
+        for k in range(j):
+            pivot -= factor[j, k] * factor[j, k]
+        if not pivot > _PIVOT_SHARE * abs(matrix[j, j]) or not np.isfinite(pivot):
+            return False, factor
+        pivot = np.sqrt(pivot)
+        factor[j, j] = pivot
+        for i in range(j + 1, n):
+            entry = matrix[i, j]
+            for k in range(j):
+                entry -= factor[i, k] * factor[j, k]
+            factor[i, j] = entry / pivot
+    return True, factor
+
+
+@njit(cache=True)
+def _cholesky_solve(factor, right):
+    """Overwrite ``right`` (n x c) with ``(L Lᵀ)⁻¹ right`` for a factor from :func:`_cholesky`."""
+    n, count = right.shape
+    for column in range(count):
+        for i in range(n):
+            entry = right[i, column]
+            for j in range(i):
+                entry -= factor[i, j] * right[j, column]
+            right[i, column] = entry / factor[i, i]
+        for i in range(n - 1, -1, -1):
+            entry = right[i, column]
+            for j in range(i + 1, n):
+                entry -= factor[j, i] * right[j, column]
+            right[i, column] = entry / factor[i, i]
+
+
+@njit(cache=True)
 def acceleration_solve(
-    tasks, soles, columns, task_weights, regularisation, posture_weight, v, com_terms, upper_rotation, com_gains,
-    trunk_terms, trunk_stiffness, trunk_damping, posture_difference, posture_stiffness, posture_damping, sole_drifts,
+    tasks, soles, columns, task_weights, base_regularisation, joint_regularisation, posture_weight, v, com_terms,
+    upper_rotation, com_gains, trunk_terms, trunk_stiffness, trunk_damping, posture_difference, posture_stiffness,
+    posture_damping, sole_drifts,
 ):
-    """The acceleration QP's targets and KKT solution (see ``WholeBodyIK.accelerations``).
+    """The acceleration QP's targets and solution (see ``WholeBodyIK.accelerations``).
 
     Args:
         tasks: Lower-CoM, upper-CoM and trunk Jacobians (9 x nv); ``soles`` the two soles' (12 x nv).
-        columns: The variables' columns of v: the base and the free joints (m,).
-        task_weights: Per task row (9,); ``regularisation`` per variable (m,); ``posture_weight``.
+        columns: The variables' columns of v: the base (first six) and the free joints (m,).
+        task_weights: Per task row (9,); ``base_regularisation`` and ``joint_regularisation`` weigh the squared
+            accelerations of the base and of each joint; ``posture_weight`` the posture's pull.
         v: The velocity (nv).
         com_terms: Rows (10 x 3): the whole-body CoM's drift (world frame) and the upper CoM's (in the frame
             ``upper_rotation`` turns into the world's), the lower and upper CoM accelerations asked for, the
@@ -174,8 +288,13 @@ def acceleration_solve(
         posture_difference: ``q_standing ⊖ q`` of the joints (nv - 6,).
         sole_drifts: The soles' ``J̇ v`` (12,).
 
+    The left sole's constraint gives the base's accelerations from the joints' (:func:`_through_left_sole`), so the
+    QP is solved in the joints alone, under the right sole's constraint: its Hessian is then the joint
+    regularisation plus 15 rows (the tasks, and the base's regularisation), which :func:`low_rank_equality_qp`
+    takes as they are.
+
     Returns:
-        The m accelerations, or NaNs when the KKT system is singular.
+        The m accelerations, or NaNs when the constraints are singular.
     """
     stiffness, damping, lower_from_com, lower_from_upper = com_gains[0], com_gains[1], com_gains[2], com_gains[3]
     rates = tasks[0:6] @ v
@@ -191,27 +310,42 @@ def acceleration_solve(
         targets[6 + axis] = (trunk_stiffness * trunk_terms[0, axis] - trunk_damping * trunk_terms[1, axis]
                              - trunk_terms[2, axis])  # fmt: skip
     m = columns.size
-    variables = np.ascontiguousarray(tasks[:, columns])
-    weighted = variables * task_weights.reshape(-1, 1)
-    kkt = np.zeros((m + 12, m + 12))
-    kkt[:m, :m] = variables.T @ weighted
-    for i in range(m):
-        kkt[i, i] += regularisation[i]
-    constraint = np.ascontiguousarray(soles[:, columns])
-    kkt[:m, m:] = constraint.T
-    kkt[m:, :m] = constraint
-    right = np.empty(m + 12)
-    right[:m] = weighted.T @ targets
+    n = m - 6
+    joints = columns[6:]
+    # Rows J a = right-hand side: the tasks (= their targets) and the soles (= minus their drifts), base columns
+    # apart; the left sole's then give the base's accelerations from the joints'.
+    base_columns = np.empty((21, 6))
+    rest = np.empty((21, n + 1))
+    for i in range(21):
+        source = tasks[i] if i < 9 else soles[i - 9]
+        for column in range(6):
+            base_columns[i, column] = source[column]
+        for column in range(n):
+            rest[i, column] = source[joints[column]]
+        rest[i, n] = targets[i] if i < 9 else -sole_drifts[i - 9]
+    elimination, reduced = _through_left_sole(base_columns, rest, 9)
+    to_base, base_offset = np.ascontiguousarray(elimination[:, :n]), elimination[:, n].copy()
+    reduced_tasks, task_targets = np.ascontiguousarray(reduced[0:9, :n]), reduced[0:9, n].copy()
+    # The cost in the joints: the weighted tasks and the base's regularisation (a_b = base_offset - to_base a_j)
+    # as rows, the joint regularisation as the damping.
+    sqrt_weights = np.sqrt(task_weights)
+    rows = np.empty((15, n))
+    rows[:9] = reduced_tasks * sqrt_weights.reshape(-1, 1)
+    rows[9:] = np.sqrt(base_regularisation) * to_base
+    linear = reduced_tasks.T @ (task_weights * task_targets) + base_regularisation * (to_base.T @ base_offset)
     # The posture pulls the joints only (the base's regularisation targets zero).
-    for i in range(6, m):
-        joint = columns[i] - 6
-        right[i] += posture_weight * (posture_stiffness * posture_difference[joint] - posture_damping * v[6 + joint])
-    right[m:] = -sole_drifts
-    try:
-        solution = np.linalg.solve(kkt, right)
-    except Exception:  # noqa: BLE001 singular
+    for i in range(n):
+        joint = joints[i] - 6
+        linear[i] += posture_weight * (posture_stiffness * posture_difference[joint] - posture_damping * v[6 + joint])
+    solved, joint_accelerations, _ = low_rank_equality_qp(
+        joint_regularisation, rows, linear, np.ascontiguousarray(reduced[15:21, :n]), reduced[15:21, n].copy()
+    )
+    if not solved:
         return np.full(m, np.nan)
-    return solution[:m].copy()
+    solution = np.empty(m)
+    solution[:6] = base_offset - to_base @ joint_accelerations
+    solution[6:] = joint_accelerations
+    return solution
 
 
 @njit(cache=True)
@@ -227,11 +361,12 @@ def contact_split(dynamics, contact_base, sole_joint_columns_t, wrench_scale, sh
     weighting = np.empty(12)
     weighting[:6] = wrench_scale * share
     weighting[6:] = wrench_scale * (1.0 - share)
-    try:
-        total = np.linalg.solve((contact_base * weighting.reshape(1, -1)) @ contact_base.T, dynamics[:6].copy())
-    except Exception:  # noqa: BLE001 singular
+    solved, factor = _cholesky((contact_base * weighting.reshape(1, -1)) @ contact_base.T)
+    if not solved:
         return np.full(dynamics.size - 6, np.nan), np.full(12, np.nan)
-    wrenches = weighting * (contact_base.T @ total)
+    total = dynamics[:6].copy().reshape(6, 1)
+    _cholesky_solve(factor, total)
+    wrenches = weighting * (contact_base.T @ total.ravel())
     return dynamics[6:] - np.ascontiguousarray(sole_joint_columns_t) @ wrenches, wrenches
 
 

@@ -10,6 +10,7 @@ import pytest
 from conftest import cached_robot, random_configuration
 
 from dipmpc.errors import ConfigurationError
+from dipmpc import kernels
 from dipmpc.ik import IKStatus, IKWeights, WholeBodyIK
 
 SETTLE_DT_S = 0.01  # long ticks: the IK settles in fewer of them
@@ -267,7 +268,7 @@ def test_the_closed_form_step_is_the_optimum_of_random_box_qps_or_declines():
         equality, target = rng.normal(size=(6, n)), 0.1 * rng.normal(size=6)
         low, high = -rng.uniform(0.0, 3.0, n), rng.uniform(0.0, 3.0, n)
         low[rng.random(n) < 0.2], high[rng.random(n) < 0.2] = 0.0, 0.0
-        step = ik._closed_form_step(hessian, gradient, equality, target, low, high)
+        step = ik._closed_form_step(tasks, 1.0, gradient, equality, target, low, high)
         if step is None:
             continue
         qp = proxsuite.proxqp.dense.QP(n, 6, 0, True)
@@ -319,3 +320,70 @@ def test_a_target_left_out_is_the_sub_com_where_it_is_moved_by_its_velocity():
     ik.reset(q)
     held = ik.solve(q, None, None)
     assert held.status is IKStatus.SOLVED and np.linalg.norm(held.lower_com_residual_m) < 1e-6
+
+
+def test_the_low_rank_equality_qp_meets_its_kkt_conditions_as_the_dense_solve_does():
+    """The IK's and the acceleration QP's solve (damping plus a few rows, by the Woodbury identity) meets the KKT
+    conditions to round-off, on random problems of their shapes, strongly weighted rows included, and agrees with
+    the dense KKT solve (to its own accuracy on the ill-conditioned ones); it declines, rather than answer, when the
+    equality rows are dependent."""
+    rng = np.random.default_rng(11)
+    # With rows weighted 1e3 the KKT matrix's condition is ~1e10: both solves are then only that accurate (measured
+    # against 40-digit arithmetic, both err by up to 4e-8), so they agree to 1e-6 there.
+    for rows_count, n, weight, agreement in ((9, 32, 1.0, 1e-12), (15, 38, 1e3, 1e-6), (9, 23, 1e-2, 1e-12)):
+        for _ in range(20):
+            rows = weight * rng.normal(size=(rows_count, n))
+            damping = rng.uniform(0.1, 10.0)
+            linear, equality, target = rng.normal(size=n), rng.normal(size=(6, n)), rng.normal(size=6)
+            solved, x, multipliers = kernels.low_rank_equality_qp(damping, rows, linear, equality, target)
+            assert solved
+            hessian = damping * np.eye(n) + rows.T @ rows
+            stationarity = hessian @ x + equality.T @ multipliers - linear
+            size = np.abs(hessian).max() * np.abs(x).max() + np.abs(linear).max()
+            assert np.abs(stationarity).max() <= 1e-13 * size
+            assert np.abs(equality @ x - target).max() <= 1e-12 * (np.abs(equality).max() * np.abs(x).max() + 1.0)
+            kkt = np.block([[hessian, equality.T], [equality, np.zeros((6, 6))]])
+            dense = np.linalg.solve(kkt, np.concatenate([linear, target]))
+            assert np.abs(x - dense[:n]).max() <= agreement * np.abs(dense[:n]).max()
+    equality[5] = equality[4]
+    assert not kernels.low_rank_equality_qp(1.0, rows, linear, equality, target)[0]
+
+
+@pytest.mark.parametrize("reference", [pin.LOCAL, pin.LOCAL_WORLD_ALIGNED])
+def test_a_sole_jacobians_base_columns_are_inverted_exactly(reference):
+    robot = cached_robot("talos")
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        pin.computeJointJacobians(model, data, random_configuration(robot, rng))
+        pin.updateFramePlacements(model, data)
+        block = pin.getFrameJacobian(model, data, robot.sole_frame_ids[0], reference)[:, :6]
+        np.testing.assert_allclose(kernels._base_block_inverse(block) @ block, np.eye(6), atol=1e-12)
+
+
+@pytest.mark.parametrize("robot_name, arms_tied", [("talos", True), ("g1", False)])
+def test_the_planned_accelerations_keep_both_soles_still_and_give_the_sub_coms_what_they_ask(robot_name, arms_tied):
+    """From a moving, bent configuration, the acceleration QP's answer leaves both soles unaccelerated (their
+    classical acceleration, computed afresh by Pinocchio, is zero) and gives the sub-CoMs nearly the horizontal
+    accelerations asked for (within 5 % of the request; their vertical ones the legs trade against each other)."""
+    robot = cached_robot(robot_name)
+    model = robot.model
+    ik = WholeBodyIK(robot, arms_tied=arms_tied)
+    rng = np.random.default_rng(9)
+    q = random_configuration(robot, rng, spread=0.1)
+    v = rng.normal(0.0, 0.3, model.nv)
+    lower, upper = np.array([0.05, -0.02, 0.01]), np.array([0.2, 0.1, -0.05])
+    a = ik.accelerations(q, v, lower, upper, posture_gains=(0.0, 0.0), trunk_gains=(0.0, 0.0))
+    data = model.createData()
+    pin.forwardKinematics(model, data, q, v, a)
+    for sole in robot.sole_frame_ids:
+        drift = pin.getFrameClassicalAcceleration(model, data, sole, pin.LOCAL_WORLD_ALIGNED).vector
+        assert np.abs(drift).max() <= 1e-9
+    if arms_tied:
+        assert np.all(a[robot.arm_v_indices] == 0.0)
+    # The sub-CoMs' accelerations: the whole CoM's and the upper body's subtree, from the same pass.
+    pin.centerOfMass(model, data, q, v, a, True)
+    upper_acceleration = data.oMi[robot.waist_joint_id].rotation @ data.acom[robot.waist_joint_id]
+    lower_acceleration = (robot.total_mass_kg * data.acom[0] - robot.upper_mass_kg * upper_acceleration) / robot.lower_mass_kg
+    np.testing.assert_allclose(lower_acceleration[:2], lower[:2], atol=0.05 * np.abs(lower).max())
+    np.testing.assert_allclose(upper_acceleration[:2], upper[:2], atol=0.05 * np.abs(upper).max())
