@@ -9,8 +9,8 @@ import proxsuite
 import pytest
 from conftest import cached_robot, random_configuration
 
-from dipmpc.errors import ConfigurationError
 from dipmpc import kernels
+from dipmpc.errors import ConfigurationError
 from dipmpc.ik import IKStatus, IKWeights, WholeBodyIK
 
 SETTLE_DT_S = 0.01  # long ticks: the IK settles in fewer of them
