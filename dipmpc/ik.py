@@ -283,11 +283,14 @@ class WholeBodyIK:
         # The joints the last closed-form step held at a bound, and whether at the upper one (reset with the workspace).
         self._no_held_joints = (np.zeros(0, dtype=int), np.zeros(0, dtype=bool))
         # What kernels.ik_tick writes each tick: the QP (Hessian, gradient, equality and its target, box), the base
-        # elimination, the weighted tasks and their targets, and the closed form's step, base step and residuals.
+        # elimination, the weighted tasks and their targets, the closed form's step, base step and residuals, and the
+        # larger foot error.
         self._work = (
             np.zeros((n, n)), np.zeros(n), np.zeros((6, n)), np.zeros(6), np.zeros(n), np.zeros(n),
-            np.zeros((6, n + 1)), np.zeros((9, n)), np.zeros(9), np.zeros(n), np.zeros(6), np.zeros(9),
+            np.zeros((6, n + 1)), np.zeros((9, n)), np.zeros(9), np.zeros(n), np.zeros(6), np.zeros(9), np.zeros(1),
         )  # fmt: skip
+        # The trunk's, left sole's and right sole's placements and their references, for kernels.ik_tick.
+        self._placements = np.zeros((6, 4, 4))
         # Whether ticks try the closed form before ProxQP (tests turn it off to compare the two).
         self._closed_form = True
         self._no_shift = np.zeros(3)
@@ -301,7 +304,8 @@ class WholeBodyIK:
         )
         self._acceleration_regularisation = (1e-6, self._posture_weight)
         self._sole_drifts = np.zeros(12)
-        self._com_terms, self._trunk_terms = np.zeros((10, 3)), np.zeros((3, 3))
+        self._com_terms, self._trunk_terms = np.zeros((10, 3)), np.zeros((2, 3))
+        self._trunk_rotations = np.zeros((2, 3, 3))
         self._com_gains = np.array([0.0, 0.0, self._lower_from_com, self._lower_from_upper])
         self._kinematics = _Kinematics(self)
         self._legs = tuple(_leg_columns(robot, frame_id) for frame_id in robot.sole_frame_ids)
@@ -401,17 +405,18 @@ class WholeBodyIK:
             lower_change += lower_shift
         rows[0:3, nv] = self._com_from_lower * lower_change + self._com_from_upper * upper_change
         rows[3:6, nv] = upper_change
-        trunk = pin.updateFramePlacement(model, data, self.trunk_frame_id)
+        # The trunk's and the soles' errors to their references are the kernel's to compute, from these placements.
+        placements = self._placements
+        placements[0] = pin.updateFramePlacement(model, data, self.trunk_frame_id).homogeneous
         rows[6:9, :nv] = pin.getFrameJacobian(model, data, self.trunk_frame_id, pin.LOCAL)[3:]
-        rotation = self.trunk_rotation_reference if trunk_rotation is None else trunk_rotation
-        rows[6:9, nv] = pin.log3(trunk.rotation.T @ rotation)
+        placements[1, :3, :3] = self.trunk_rotation_reference if trunk_rotation is None else trunk_rotation
         (left, right), (left_reference, right_reference) = robot.sole_frame_ids, self.sole_references
-        left_sole = pin.updateFramePlacement(model, data, left)
+        placements[2] = pin.updateFramePlacement(model, data, left).homogeneous
+        placements[3] = left_reference.homogeneous
         rows[9:15, :nv] = pin.getFrameJacobian(model, data, left, pin.LOCAL)
-        rows[9:15, nv] = pin.log6(left_sole.actInv(left_reference)).vector
-        right_sole = pin.updateFramePlacement(model, data, right)
+        placements[4] = pin.updateFramePlacement(model, data, right).homogeneous
+        placements[5] = right_reference.homogeneous
         rows[15:21, :nv] = pin.getFrameJacobian(model, data, right, pin.LOCAL)
-        rows[15:21, nv] = pin.log6(right_sole.actInv(right_reference)).vector
 
         if self._standing_joints is None:
             posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
@@ -424,13 +429,13 @@ class WholeBodyIK:
         work = self._work
         held, at_high = self._held_joints
         found, held, at_high = kernels.ik_tick(
-            rows, self._columns, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
+            rows, placements, self._columns, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
             q[self._free_q_indices], self._step_bound, self._lower_position, self._upper_position, held, at_high,
             self._multiplier_tolerance, CLOSED_FORM_ATTEMPTS, self._initialised and self._closed_form,
             self._task_sqrt_weights, *work,
         )  # fmt: skip
         hessian, gradient, equality, equality_target, low, high, base, tasks, task_targets = work[:9]
-        step, base_step, residuals = work[9:]
+        step, base_step, residuals, foot_error = work[9:]
         joint_step = None
         if found:
             self._held_joints = held, at_high
@@ -463,14 +468,13 @@ class WholeBodyIK:
         step[self._joint_step_slice] = joint_step
         q_ref = pin.integrate(model, q, step)
         self._last_q_ref = q_ref
-        left_sole, right_sole = rows[9:12, nv], rows[15:18, nv]
         return IKResult(
             q_ref=q_ref,
             v_ref=step / dt,
             lower_com_residual_m=residuals[0:3],
             upper_com_residual_m=residuals[3:6],
             trunk_residual_rad=residuals[6:9],
-            foot_error_m=math.sqrt(max(left_sole @ left_sole, right_sole @ right_sole)),
+            foot_error_m=float(foot_error[0]),
             status=status,
             iterations=iterations,
             solve_time_us=(time.perf_counter() - start) * 1e6,
@@ -670,10 +674,10 @@ class WholeBodyIK:
             com_terms[4], com_terms[5], com_terms[6], com_terms[7] = com_references
             gains[0], gains[1] = com_gains
         com_terms[8], com_terms[9] = kinematics.lower_com, kinematics.upper_com
-        trunk_terms = self._trunk_terms
-        trunk_terms[0] = pin.log3(kinematics.trunk_rotation.T @ self.trunk_rotation_reference)
-        trunk_terms[1] = pin.getFrameVelocity(model, data, self.trunk_frame_id, pin.LOCAL).angular
-        trunk_terms[2] = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, pin.LOCAL).angular
+        trunk_rotations, trunk_terms = self._trunk_rotations, self._trunk_terms
+        trunk_rotations[0], trunk_rotations[1] = kinematics.trunk_rotation, self.trunk_rotation_reference
+        trunk_terms[0] = pin.getFrameVelocity(model, data, self.trunk_frame_id, pin.LOCAL).angular
+        trunk_terms[1] = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, pin.LOCAL).angular
         drifts = self._sole_drifts
         left, right = self.robot.sole_frame_ids
         drifts[:6] = pin.getFrameClassicalAcceleration(model, data, left, pin.LOCAL_WORLD_ALIGNED).vector
@@ -683,8 +687,8 @@ class WholeBodyIK:
         solution = kernels.acceleration_solve(
             kinematics.tasks, kinematics.soles, columns, self._acceleration_task_weights,
             *self._acceleration_regularisation, self._posture_weight, v, com_terms, data.oMi[waist].rotation, gains,
-            trunk_terms, trunk_gains[0], trunk_gains[1], kinematics.posture_difference, posture_gains[0],
-            posture_gains[1], drifts,
+            trunk_rotations, trunk_terms, trunk_gains[0], trunk_gains[1], kinematics.posture_difference,
+            posture_gains[0], posture_gains[1], drifts,
         )  # fmt: skip
         if not math.isfinite(solution @ solution):
             raise np.linalg.LinAlgError("Singular matrix")

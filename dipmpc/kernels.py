@@ -33,13 +33,17 @@ _planar_sub_coms = njit(cache=True)(planar_sub_coms)
 
 @njit(cache=True)
 def ik_tick(
-    rows, columns, mixing, posture_step, posture_weight, lm_damping, positions, step_bound, lower_position,
-    upper_position, held, at_high, tolerance, attempts, closed_form, task_sqrt_weights, hessian, gradient, equality,
-    equality_target, low, high, base, tasks, task_targets, step, base_step, residuals,
+    rows, placements, columns, mixing, posture_step, posture_weight, lm_damping, positions, step_bound,
+    lower_position, upper_position, held, at_high, tolerance, attempts, closed_form, task_sqrt_weights, hessian,
+    gradient, equality, equality_target, low, high, base, tasks, task_targets, step, base_step, residuals, foot_error,
 ):
     """One IK tick's QP (:func:`ik_qp_terms`), its box, and, with ``closed_form``, its solution by
     :func:`closed_form_step` and what follows from it (:func:`ik_step_result`), in one call.
 
+    ``placements`` are the trunk's, the left sole's and the right sole's placements and their references (6 x 4 x
+    4 homogeneous matrices, in that order, the trunk's translations unused): their errors, the rotation vector of
+    ``R_trunkᵀ R_reference`` and ``log6(M_sole⁻¹ M_reference)``, are written into the last column of ``rows``
+    (rows 6-8, 9-14 and 15-20), and the larger of the soles' translation errors (m) into ``foot_error`` (1,).
     ``positions`` (n,) are the free joints' positions, ``step_bound`` their ``|Δq|`` bounds (velocity limit times
     the tick), ``lower_position`` and ``upper_position`` their limits: the box bounds each ``Δq`` by both.
     ``held, at_high`` are the previous tick's held joints. The QP's terms, its box,
@@ -47,6 +51,14 @@ def ik_tick(
     ``task_sqrt_weights`` (preallocated: nothing is returned but whether the closed form found the optimum, and its
     held joints). The dense Hessian, which only ProxQP needs, is written only when the closed form did not answer.
     """
+    last = rows.shape[1] - 1
+    trunk_t, trunk_reference = np.ascontiguousarray(placements[0, :3, :3].T), np.ascontiguousarray(placements[1, :3, :3])
+    rows[6:9, last] = rotation_log(trunk_t @ trunk_reference)
+    for sole in range(2):
+        error = placement_error(placements[2 + 2 * sole], placements[3 + 2 * sole])
+        rows[9 + 6 * sole : 15 + 6 * sole, last] = error
+        size = np.sqrt(error[0] ** 2 + error[1] ** 2 + error[2] ** 2)
+        foot_error[0] = size if sole == 0 else max(foot_error[0], size)
     terms = ik_qp_terms(rows, columns, mixing, posture_step, posture_weight, lm_damping)
     damping, gradient[:], equality[:], equality_target[:], base[:], tasks[:], task_targets[:] = terms
     # Clamping the room to the limits at zero lets a joint found outside its limits stay or move back, never
@@ -66,6 +78,58 @@ def ik_tick(
     for i in range(hessian.shape[0]):
         hessian[i, i] += damping
     return False, held, at_high
+
+
+@njit(cache=True)
+def rotation_log(rotation):
+    """The rotation vector (3,, rad) of a rotation matrix: Pinocchio's ``log3``, in compiled code.
+
+    Near zero and near π the usual ``θ / (2 sin θ)`` formula loses its digits: there its series, and the axis from
+    the matrix's symmetric part.
+    """
+    skew = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]])
+    cosine = min(max(0.5 * (rotation[0, 0] + rotation[1, 1] + rotation[2, 2] - 1.0), -1.0), 1.0)
+    # |skew| = 2 sin θ: the angle from both its sine and cosine keeps its digits at every angle.
+    angle = np.arctan2(0.5 * np.sqrt(skew @ skew), cosine)
+    if angle < 1e-4:
+        return (0.5 + angle * angle / 12.0) * skew
+    if angle < np.pi - 1e-3:
+        return (0.5 * angle / np.sin(angle)) * skew
+    # Near π: the axis from R + Rᵀ = 2 cos θ I + 2 (1 - cos θ) a aᵀ, its sign from the skew part.
+    axis = np.empty(3)
+    largest = 0
+    for i in range(3):
+        axis[i] = np.sqrt(max((rotation[i, i] - cosine) / (1.0 - cosine), 0.0))
+        if axis[i] > axis[largest]:
+            largest = i
+    if skew[largest] < 0.0:
+        axis[largest] = -axis[largest]
+    for i in range(3):
+        if i != largest:
+            axis[i] = (rotation[i, largest] + rotation[largest, i]) / (2.0 * (1.0 - cosine) * axis[largest])
+    return angle * axis
+
+
+@njit(cache=True)
+def placement_error(placement, reference):
+    """``log6(M⁻¹ M_reference)`` of two placements (4 x 4 homogeneous matrices): the twist (6,, linear then angular;
+    m and rad) that moves ``M`` onto the reference in one unit of time, Pinocchio's ``log6`` in compiled code."""
+    rotation_t = np.ascontiguousarray(placement[:3, :3].T)
+    relative_rotation = rotation_t @ np.ascontiguousarray(reference[:3, :3])
+    relative_translation = rotation_t @ (reference[:3, 3] - placement[:3, 3])
+    angular = rotation_log(relative_rotation)
+    angle_sq = angular @ angular
+    angle = np.sqrt(angle_sq)
+    # V⁻¹ = I - [ω]/2 + c [ω]², c = (1 - θ sin θ / (2 (1 - cos θ))) / θ², whose series is 1/12 + θ²/720.
+    if angle < 1e-3:
+        coefficient = 1.0 / 12.0 + angle_sq / 720.0
+    else:
+        coefficient = (1.0 - angle * np.sin(angle) / (2.0 * (1.0 - np.cos(angle)))) / angle_sq
+    cross = np.cross(angular, relative_translation)
+    twist = np.empty(6)
+    twist[:3] = relative_translation - 0.5 * cross + coefficient * np.cross(angular, cross)
+    twist[3:] = angular
+    return twist
 
 
 @njit(cache=True)
@@ -265,7 +329,8 @@ def _cholesky_solve(factor, right):
 @njit(cache=True)
 def acceleration_solve(
     tasks, soles, columns, task_weights, base_regularisation, joint_regularisation, posture_weight, v, com_terms,
-    upper_rotation, com_gains, trunk_terms, trunk_stiffness, trunk_damping, posture_difference, posture_stiffness,
+    upper_rotation, com_gains, trunk_rotations, trunk_terms, trunk_stiffness, trunk_damping, posture_difference,
+    posture_stiffness,
     posture_damping, sole_drifts,
 ):
     """The acceleration QP's targets and solution (see ``WholeBodyIK.accelerations``).
@@ -283,7 +348,8 @@ def acceleration_solve(
             rate_upper, now_lower, now_upper``.
         com_gains: ``(stiffness, damping, lower_from_com, lower_from_upper)``: the pull onto the references
             (1/s², 1/s) and the masses' ratios that give the lower CoM from the whole and the upper.
-        trunk_terms: Rows (3 x 3): the trunk's orientation error (rad), angular velocity and drift, trunk frame.
+        trunk_rotations: The trunk's orientation and its reference (2 x 3 x 3, world frame).
+        trunk_terms: Rows (2 x 3): the trunk's angular velocity and drift, trunk frame.
         trunk_stiffness, trunk_damping, posture_stiffness, posture_damping: The PD gains (1/s², 1/s).
         posture_difference: ``q_standing ⊖ q`` of the joints (nv - 6,).
         sole_drifts: The soles' ``J̇ v`` (12,).
@@ -300,6 +366,7 @@ def acceleration_solve(
     rates = tasks[0:6] @ v
     upper_drifts = upper_rotation @ com_terms[1]
     targets = np.empty(9)
+    trunk_error = rotation_log(trunk_rotations[0].T @ trunk_rotations[1])
     for axis in range(3):
         upper_drift = upper_drifts[axis]
         lower_drift = lower_from_com * com_terms[0, axis] - lower_from_upper * upper_drift
@@ -307,8 +374,8 @@ def acceleration_solve(
                          + damping * (com_terms[6, axis] - rates[axis]))  # fmt: skip
         targets[3 + axis] = (com_terms[3, axis] - upper_drift + stiffness * (com_terms[5, axis] - com_terms[9, axis])
                              + damping * (com_terms[7, axis] - rates[3 + axis]))  # fmt: skip
-        targets[6 + axis] = (trunk_stiffness * trunk_terms[0, axis] - trunk_damping * trunk_terms[1, axis]
-                             - trunk_terms[2, axis])  # fmt: skip
+        targets[6 + axis] = (trunk_stiffness * trunk_error[axis] - trunk_damping * trunk_terms[0, axis]
+                             - trunk_terms[1, axis])  # fmt: skip
     m = columns.size
     n = m - 6
     joints = columns[6:]

@@ -387,3 +387,25 @@ def test_the_planned_accelerations_keep_both_soles_still_and_give_the_sub_coms_w
     lower_acceleration = (robot.total_mass_kg * data.acom[0] - robot.upper_mass_kg * upper_acceleration) / robot.lower_mass_kg
     np.testing.assert_allclose(lower_acceleration[:2], lower[:2], atol=0.05 * np.abs(lower).max())
     np.testing.assert_allclose(upper_acceleration[:2], upper[:2], atol=0.05 * np.abs(upper).max())
+
+
+def test_the_compiled_rotation_and_placement_logs_are_pinocchios():
+    """The IK kernel's own log3 and log6 (the trunk's and soles' errors) agree with Pinocchio's, for small errors
+    as the IK sees them, large ones, and rotations within 1e-5 rad of π, where the usual formula fails."""
+    rng = np.random.default_rng(2)
+    angles = [0.0, 1e-9, 1e-5, 1e-3, 0.3, 2.0, math.pi - 1e-2, math.pi - 1e-5, math.pi]
+    for angle in angles:
+        for _ in range(5):
+            axis = rng.normal(size=3)
+            rotation = pin.exp3(angle * axis / np.linalg.norm(axis))
+            expected = pin.log3(rotation)
+            found = kernels.rotation_log(rotation)
+            if angle > math.pi - 1e-4:  # ω and -ω are the same rotation at π
+                assert min(np.abs(found - expected).max(), np.abs(found + expected).max()) <= 1e-6
+            else:
+                assert np.abs(found - expected).max() <= 1e-12
+            placement, reference = pin.SE3.Random(), pin.SE3(rotation, rng.normal(size=3))
+            reference = placement * reference
+            if angle <= math.pi - 1e-2:
+                np.testing.assert_allclose(kernels.placement_error(placement.homogeneous, reference.homogeneous),
+                                           pin.log6(placement.actInv(reference)).vector, atol=1e-11)  # fmt: skip
