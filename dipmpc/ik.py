@@ -289,8 +289,11 @@ class WholeBodyIK:
             np.zeros((n, n)), np.zeros(n), np.zeros((6, n)), np.zeros(6), np.zeros(n), np.zeros(n),
             np.zeros((6, n + 1)), np.zeros((9, n)), np.zeros(9), np.zeros(n), np.zeros(6), np.zeros(9), np.zeros(1),
         )  # fmt: skip
-        # The trunk's, left sole's and right sole's placements and their references, for kernels.ik_tick.
+        # The trunk's, left sole's and right sole's placements and their references, and the sub-CoMs' desired
+        # changes, for kernels.ik_tick.
         self._placements = np.zeros((6, 4, 4))
+        self._changes = np.zeros((2, 3))
+        self._com_from_sub_coms = np.array([self._com_from_lower, self._com_from_upper])
         # Whether ticks try the closed form before ProxQP (tests turn it off to compare the two).
         self._closed_form = True
         self._no_shift = np.zeros(3)
@@ -378,11 +381,14 @@ class WholeBodyIK:
         lower_target = None if lower_com_m is None else self._check_vector(lower_com_m, "lower_com_m")
         upper_target = None if upper_com_m is None else self._check_vector(upper_com_m, "upper_com_m")
         dt = self.dt_s
-        lower_shift = self._shift(lower_com_velocity_m_s, "lower_com_velocity_m_s")
-        upper_shift = self._shift(upper_com_velocity_m_s, "upper_com_velocity_m_s")
+        # The sub-CoMs' desired changes over the tick (m), rows lower and upper: the feed-forward velocities' shift,
+        # plus the way to the targets given. The kernel turns them into the rows' desired changes.
+        changes = self._changes
+        changes[0] = self._shift(lower_com_velocity_m_s, "lower_com_velocity_m_s")
+        changes[1] = self._shift(upper_com_velocity_m_s, "upper_com_velocity_m_s")
         # One sum of squares is NaN or infinite when any entry is (or the numbers are absurd): a cheap guard that
         # spares the solver a hopeless problem and keeps the tick's time bounded.
-        size = q @ q + lower_shift @ lower_shift + upper_shift @ upper_shift
+        size = q @ q + changes[0] @ changes[0] + changes[1] @ changes[1]
         if lower_target is not None:
             size += lower_target @ lower_target
         if upper_target is not None:
@@ -397,14 +403,13 @@ class WholeBodyIK:
         # turns it into the lower CoM's row later, in one product with the weights.
         rows[0:3, :nv] = pin.jacobianCenterOfMass(model, data, q, True)
         rows[3:6, :nv] = pin.getJacobianSubtreeCenterOfMass(model, data, robot.waist_joint_id)
-        upper_com = data.com[robot.waist_joint_id]  # jacobianCenterOfMass leaves subtree CoMs in the world frame
-        upper_change = upper_shift if upper_target is None else upper_target - upper_com + upper_shift
-        lower_change = lower_shift
-        if lower_target is not None:
-            lower_change = lower_target - (self._lower_from_com * data.com[0] - self._lower_from_upper * upper_com)
-            lower_change += lower_shift
-        rows[0:3, nv] = self._com_from_lower * lower_change + self._com_from_upper * upper_change
-        rows[3:6, nv] = upper_change
+        if lower_target is not None or upper_target is not None:
+            upper_com = data.com[robot.waist_joint_id]  # jacobianCenterOfMass leaves subtree CoMs in the world frame
+            if upper_target is not None:
+                changes[1] += upper_target - upper_com
+            if lower_target is not None:
+                changes[0] += lower_target - (self._lower_from_com * data.com[0] - self._lower_from_upper * upper_com)
+
         # The trunk's and the soles' errors to their references are the kernel's to compute, from these placements.
         placements = self._placements
         placements[0] = pin.updateFramePlacement(model, data, self.trunk_frame_id).homogeneous
@@ -429,7 +434,7 @@ class WholeBodyIK:
         work = self._work
         held, at_high = self._held_joints
         found, held, at_high = kernels.ik_tick(
-            rows, placements, self._columns, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
+            rows, changes, self._com_from_sub_coms, placements, self._columns, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
             q[self._free_q_indices], self._step_bound, self._lower_position, self._upper_position, held, at_high,
             self._multiplier_tolerance, CLOSED_FORM_ATTEMPTS, self._initialised and self._closed_form,
             self._task_sqrt_weights, *work,
@@ -780,17 +785,15 @@ class _Kinematics:
         # One pass: joint placements and Jacobians, and the subtree CoMs (world frame) with their Jacobians.
         com_jacobian = pin.jacobianCenterOfMass(model, data, q, True)
         upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
-        tasks = self.tasks
-        tasks[0:3] = self._lower_from_com * com_jacobian - self._lower_from_upper * upper_jacobian
-        tasks[3:6] = upper_jacobian
-        tasks[6:9] = pin.getFrameJacobian(model, data, self._trunk_frame_id, pin.LOCAL)[3:]
-        com, upper = data.com[0], data.com[waist]
+        com = data.com[0]
         self.com_xy = (float(com[0]), float(com[1]))
-        self.upper_com[:] = upper
-        self.lower_com[:] = self._lower_from_com * com - self._lower_from_upper * upper
         left_ankle, right_ankle = robot.ankle_joint_ids
-        np.add(data.oMi[left_ankle].translation, data.oMi[right_ankle].translation, out=self.ankle_point)
-        self.ankle_point *= 0.5
+        kernels.sub_com_kinematics(
+            com_jacobian, upper_jacobian, com, data.com[waist], data.oMi[left_ankle].translation,
+            data.oMi[right_ankle].translation, self._lower_from_com, self._lower_from_upper, self.tasks,
+            self.lower_com, self.upper_com, self.ankle_point,
+        )  # fmt: skip
+        self.tasks[6:9] = pin.getFrameJacobian(model, data, self._trunk_frame_id, pin.LOCAL)[3:]
         self.trunk_rotation[:] = pin.updateFramePlacement(model, data, self._trunk_frame_id).rotation
         left, right = robot.sole_frame_ids
         left_x, left_y, _ = pin.updateFramePlacement(model, data, left).translation.tolist()

@@ -33,14 +33,16 @@ _planar_sub_coms = njit(cache=True)(planar_sub_coms)
 
 @njit(cache=True)
 def ik_tick(
-    rows, placements, columns, mixing, posture_step, posture_weight, lm_damping, positions, step_bound,
+    rows, changes, com_from_sub_coms, placements, columns, mixing, posture_step, posture_weight, lm_damping, positions, step_bound,
     lower_position, upper_position, held, at_high, tolerance, attempts, closed_form, task_sqrt_weights, hessian,
     gradient, equality, equality_target, low, high, base, tasks, task_targets, step, base_step, residuals, foot_error,
 ):
     """One IK tick's QP (:func:`ik_qp_terms`), its box, and, with ``closed_form``, its solution by
     :func:`closed_form_step` and what follows from it (:func:`ik_step_result`), in one call.
 
-    ``placements`` are the trunk's, the left sole's and the right sole's placements and their references (6 x 4 x
+    ``changes`` (2 x 3, m) are the lower and upper CoMs' desired changes over the tick: the whole CoM's, from the
+    sub-CoMs' mass shares ``com_from_sub_coms`` (2,), and the upper CoM's go into the last column of ``rows`` (rows
+    0-2 and 3-5). ``placements`` are the trunk's, the left sole's and the right sole's placements and their references (6 x 4 x
     4 homogeneous matrices, in that order, the trunk's translations unused): their errors, the rotation vector of
     ``R_trunkᵀ R_reference`` and ``log6(M_sole⁻¹ M_reference)``, are written into the last column of ``rows``
     (rows 6-8, 9-14 and 15-20), and the larger of the soles' translation errors (m) into ``foot_error`` (1,).
@@ -52,6 +54,8 @@ def ik_tick(
     held joints). The dense Hessian, which only ProxQP needs, is written only when the closed form did not answer.
     """
     last = rows.shape[1] - 1
+    rows[0:3, last] = com_from_sub_coms[0] * changes[0] + com_from_sub_coms[1] * changes[1]
+    rows[3:6, last] = changes[1]
     trunk_t, trunk_reference = np.ascontiguousarray(placements[0, :3, :3].T), np.ascontiguousarray(placements[1, :3, :3])
     rows[6:9, last] = rotation_log(trunk_t @ trunk_reference)
     for sole in range(2):
@@ -413,6 +417,27 @@ def acceleration_solve(
     solution[:6] = base_offset - to_base @ joint_accelerations
     solution[6:] = joint_accelerations
     return solution
+
+
+@njit(cache=True)
+def sub_com_kinematics(
+    com_jacobian, upper_jacobian, com, upper_com, left_ankle, right_ankle, lower_from_com, lower_from_upper, tasks,
+    lower_com_out, upper_com_out, ankle_point_out,
+):
+    """The sub-CoMs and their Jacobians from the whole CoM's and the upper body's, and the ankle point.
+
+    The lower body's CoM is ``lower_from_com c - lower_from_upper c_u`` (mass ratios), its Jacobian likewise:
+    written into ``tasks[0:3]``, the upper one's into ``tasks[3:6]``; the sub-CoMs (3,, m) and the ankle point, the
+    mid-point of the ankle joints, into the three arrays last.
+    """
+    for axis in range(3):
+        for column in range(com_jacobian.shape[1]):
+            upper = upper_jacobian[axis, column]
+            tasks[axis, column] = lower_from_com * com_jacobian[axis, column] - lower_from_upper * upper
+            tasks[3 + axis, column] = upper
+        lower_com_out[axis] = lower_from_com * com[axis] - lower_from_upper * upper_com[axis]
+        upper_com_out[axis] = upper_com[axis]
+        ankle_point_out[axis] = 0.5 * (left_ankle[axis] + right_ankle[axis])
 
 
 @njit(cache=True)
