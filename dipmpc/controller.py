@@ -102,7 +102,10 @@ def _balancing_status(plan_status: str, ik_status) -> ControllerStatus:
 def _finite(*vectors: np.ndarray) -> bool:
     """Whether every entry is finite: a sum of squares is NaN or infinite when any entry is (or when the numbers
     are absurd, beyond 1e150, which a robot loop must not command either). ~1 µs against ~5 for ``np.isfinite``."""
-    return all(math.isfinite(float(vector @ vector)) for vector in vectors)
+    total = 0.0
+    for vector in vectors:
+        total += vector @ vector
+    return math.isfinite(total)
 
 
 @dataclass
@@ -293,12 +296,12 @@ class BalanceController:
         that keep the foot still. Its impedance then pins the foot, and the loaded leg balances the body.
         Updates ``joint_q_ref``, ``joint_v_ref`` (nv - 6, Pinocchio's joint order) in place.
         """
-        if self.foot_hold_share <= 0.0:
+        # A blend below 5 % moves the references by little: spare a robot standing slightly off-centre the leg
+        # solves. Most ticks end at this test.
+        if min(left_share, 1.0 - left_share) >= 0.95 * self.foot_hold_share:
             return
         holds = [1.0 - min(share / self.foot_hold_share, 1.0) for share in (left_share, 1.0 - left_share)]
         for foot, hold in enumerate(holds):
-            # Below 5 % the blend moves the references by little: spare a robot standing slightly off-centre the
-            # leg solves.
             if hold > 0.05:
                 held = self.ik.foot_hold(q, v, foot)
                 positions, velocities = held.position_indices, held.velocity_indices
