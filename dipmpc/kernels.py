@@ -532,3 +532,37 @@ def pendulum_forces_and_reaction(m1, m2, l1, gravity, inertia1, inertia2, q, dq,
         result[4, k] = reaction.imag
         result[5, k] = reaction.real
     return result
+
+
+@njit(cache=True)
+def pendulum_acceleration_coefficients(m1, m2, l1, inertia1, inertia2, q):
+    """The coefficients (6 x 4) on q̈ of :func:`pendulum_forces_and_reaction` at ``q`` (4,): with no gravity and at
+    rest those forces are linear in q̈, so its columns are the forces of unit accelerations, exactly."""
+    states = np.empty((4, 4))
+    for column in range(4):
+        states[:, column] = q
+    return pendulum_forces_and_reaction(m1, m2, l1, 0.0, inertia1, inertia2, states, np.zeros((4, 4)), np.eye(4))
+
+
+@njit(cache=True)
+def dynamics_row_shifts(
+    m1, m2, l1, gravity, inertia1, inertia2, q_nodes, dq_nodes, ddq_nodes, push, force_n, projection, nominal_q,
+    dynamics_constant, dynamics_from_state, dynamics_from_acceleration, row_from_dynamics,
+):
+    """The bound shifts (r x k) that make an MPC plane's dynamics rows exact at ``k`` nodes (see
+    ``CondensedProblem.node_corrections``): the rows (``row_from_dynamics``, r x 6) of the exact dynamics (
+    :func:`pendulum_forces_and_reaction`, minus the push's generalised forces ``push`` (4,) and its horizontal force
+    ``force_n`` at node 0) less those of their linear model about the standing ``nominal_q``, whose acceleration
+    terms are left out at node 0 (its coefficients are evaluated exactly)."""
+    dynamics = pendulum_forces_and_reaction(m1, m2, l1, gravity, inertia1, inertia2, q_nodes, dq_nodes, ddq_nodes)
+    for i in range(4):
+        dynamics[i, 0] -= push[i]
+    dynamics[4, 0] -= force_n
+    deviation = projection @ (q_nodes - nominal_q.reshape(-1, 1))
+    accelerations = projection @ ddq_nodes
+    accelerations[:, 0] = 0.0
+    linear = dynamics_from_state @ deviation + dynamics_from_acceleration @ accelerations
+    for i in range(6):
+        for k in range(linear.shape[1]):
+            dynamics[i, k] -= linear[i, k] + dynamics_constant[i]
+    return row_from_dynamics @ dynamics

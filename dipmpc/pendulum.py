@@ -235,15 +235,9 @@ class ReconfigurablePendulum:
         """The coefficients (6 x 4) on q̈ of :func:`forces_and_reaction` at ``q``: the mass matrix M(q) (rows 0-3)
         and the mass-weighted Jacobians m1 J1 + m2 J2 (rows 4-5, see :meth:`jacobians`), in one array."""
         p = self.params
-        q = np.asarray(q, dtype=float).tolist()  # Python floats: the scalar maths below is faster on them
-        theta1, theta2, d2 = q[0], q[1], q[3]
-        m1, m2 = p.m1_kg, p.m2_kg
-        sin1, cos1, sin2, cos2 = math.sin(theta1), math.cos(theta1), math.sin(theta2), math.cos(theta2)
-        lower_moment = m1 * q[2] + m2 * p.l1_m  # first moment of mass along rod 1 (kg m)
-        return np.array(mass_matrix_rows(p, q) + [
-            [lower_moment * cos1, m2 * d2 * cos2, m1 * sin1, m2 * sin2],
-            [-lower_moment * sin1, -m2 * d2 * sin2, m1 * cos1, m2 * cos2],
-        ])  # fmt: skip
+        return kernels.pendulum_acceleration_coefficients(
+            p.m1_kg, p.m2_kg, p.l1_m, p.inertia1_kgm2, p.inertia2_kgm2, np.asarray(q, dtype=float)
+        )
 
     def com(self, q) -> np.ndarray:
         """Total CoM (horizontal, vertical; m) relative to the pivot."""

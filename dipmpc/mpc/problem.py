@@ -25,6 +25,7 @@ import numpy as np
 import scipy.linalg
 
 from ..limits import PlanarLimits
+from .. import kernels
 from ..pendulum import ACTUATION, ACTUATION_INVERSE, ReconfigurablePendulum, forces_and_reaction
 
 STRATEGIES = ("ankle", "hip", "full")
@@ -114,6 +115,7 @@ class CondensedProblem:
     cop_margin_m: float = 0.0  # distance (m) the CoP rows keep from the support's edges
     # Maps from a plan's [x_0; a] to its states moved on by a given time (s), by time (see shifted_node_map).
     _shifted_node_maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _no_push: np.ndarray = field(default_factory=lambda: np.zeros(4), init=False, repr=False, compare=False)
 
     def node_corrections(
         self, pendulum: ReconfigurablePendulum, q_nodes, dq_nodes, ddq_nodes, external_force_n: float = 0.0,
@@ -136,23 +138,22 @@ class CondensedProblem:
         - nodes 1..k-1 follow a trajectory the next plan will stay close to (the previous plan, moved on by the
           time since): the constraints become exact on that trajectory, a real-time iteration on their values.
         """
-        dynamics = forces_and_reaction(pendulum.params, q_nodes, dq_nodes, ddq_nodes)  # (6, k)
+        params = pendulum.params
+        push = self._no_push
         if external_force_n:
             q_now = q_nodes[:, 0]
             push = pendulum.push_forces(q_now, external_force_n, pendulum.com(q_now)[1])
-            dynamics[:4, 0] -= push
-            dynamics[4, 0] -= external_force_n
-        deviation = self.projection @ (q_nodes - self.nominal_q[:, None])  # (n_free, k)
-        # The linear model's acceleration terms; none at node 0, whose coefficients are exact (current_rows).
-        accelerations = self.projection @ ddq_nodes
-        accelerations[:, 0] = 0.0
-        linear = (self.dynamics_constant[:, None] + self.dynamics_from_state @ deviation
-                  + self.dynamics_from_acceleration @ accelerations)  # fmt: skip
-        shifts = self.row_from_dynamics @ (dynamics - linear)  # (r, k)
+        shifts = kernels.dynamics_row_shifts(
+            params.m1_kg, params.m2_kg, params.l1_m, params.gravity_m_s2, params.inertia1_kgm2, params.inertia2_kgm2,
+            np.ascontiguousarray(q_nodes), np.ascontiguousarray(dq_nodes), np.ascontiguousarray(ddq_nodes), push,
+            float(external_force_n), self.projection, self.nominal_q, self.dynamics_constant, self.dynamics_from_state,
+            self.dynamics_from_acceleration, self.row_from_dynamics,
+        )  # (r, k) fmt: skip
         if external_force_n:
             coefficients = pendulum.acceleration_coefficients(q_nodes[:, 0])
             # The vertical reaction now, were the previous plan's accelerations applied (this plan's are unknown).
-            vertical = pendulum.params.total_mass_kg * pendulum.params.gravity_m_s2 + dynamics[5, 0]
+            vertical = params.total_mass_kg * params.gravity_m_s2 + forces_and_reaction(
+                params, q_nodes[:, 0], dq_nodes[:, 0], ddq_nodes[:, 0])[5]
             if expected_acceleration is not None:
                 vertical += coefficients[5] @ expected_acceleration
             shifts[:, 0] += self._push_may_stop(coefficients, push, external_force_n, vertical)
