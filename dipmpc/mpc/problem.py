@@ -24,9 +24,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from ..limits import PlanarLimits
 from .. import kernels
-from ..pendulum import ACTUATION, ACTUATION_INVERSE, ReconfigurablePendulum, forces_and_reaction
+from ..limits import PlanarLimits
+from ..pendulum import (
+    ACTUATION,
+    ACTUATION_INVERSE,
+    ReconfigurablePendulum,
+    forces_and_reaction,
+)
 
 STRATEGIES = ("ankle", "hip", "full")
 
