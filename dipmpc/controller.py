@@ -251,9 +251,6 @@ class BalanceController:
         lower_shift = step[0] + gain * (planned[0] - lower_com)
         upper_shift = step[1] + gain * (planned[1] - upper_com)
         result = self.ik.solve(self._configuration_ref, None, None, lower_shift / h, upper_shift / h)
-        if not _finite(result.q_ref, result.v_ref):
-            return self._holding("the whole-body IK returned a non-finite reference", start, state=state)
-        self._configuration_ref = result.q_ref
         # Feed-forward of the planned motion: the joint accelerations that give the sub-CoMs the plan's
         # accelerations (plus a pull onto the plan), through the inverse dynamics at the measured state.
         joint_accelerations = self.ik.accelerations(
@@ -262,17 +259,26 @@ class BalanceController:
         )  # fmt: skip
         feedforward = self.ik.feedforward(q, v, joint_accelerations)
         tau = feedforward.tau_Nm
-        if not _finite(tau):
-            return self._holding("the feed-forward torques are not finite", start, state=state)
         joint_q_ref, joint_v_ref = result.q_ref[7:].copy(), result.v_ref[6:].copy()
         self._hold_unloaded_feet(q, v, joint_q_ref, joint_v_ref, feedforward.left_share)
-        if not _finite(joint_q_ref, joint_v_ref):
-            return self._holding("the foot-holding references are not finite", start, state=state)
+        # One check of everything commanded (numbers in, numbers out: a NaN anywhere reaches these); which part
+        # failed is looked for only when one did.
+        if not _finite(result.q_ref, result.v_ref, tau, joint_q_ref, joint_v_ref):
+            return self._holding(self._non_finite_part(result, tau), start, state=state)
+        self._configuration_ref = result.q_ref
         self._hold = _Hold(joint_q_ref, joint_v_ref, tau.copy(), result.q_ref.copy())
         return Command(
             self._hold.q_ref, self._hold.v_ref, self._hold.tau_ff, _balancing_status(plan.status, result.status), state,
             plan, self._hold.configuration, time.perf_counter() - start,
         )  # fmt: skip
+
+    @staticmethod
+    def _non_finite_part(result, tau: np.ndarray) -> str:
+        if not _finite(result.q_ref, result.v_ref):
+            return "the whole-body IK returned a non-finite reference"
+        if not _finite(tau):
+            return "the feed-forward torques are not finite"
+        return "the foot-holding references are not finite"
 
     # The MPC keeps the CoP this fraction of the sole's length away from the support's edges: a real foot
     # with its CoP at the very edge starts to roll, and its contact chatters.

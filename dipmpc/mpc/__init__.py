@@ -342,7 +342,7 @@ class Plan:
     def frontal(self) -> PlanarPlan:
         return self.planes["frontal"]
 
-    @property
+    @cached_property
     def status(self) -> str:
         """The worst of the planes' statuses."""
         return max((p.status for p in self.planes.values()), key=PlanStatus.ORDER.index)
