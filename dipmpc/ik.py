@@ -293,6 +293,16 @@ class WholeBodyIK:
         # changes, for kernels.ik_tick.
         self._placements = np.zeros((6, 4, 4))
         self._changes = np.zeros((2, 3))
+        # Which joints move the trunk and each sole (their Jacobians' nonzero columns), and a view of the Pinocchio
+        # data's joint Jacobians (data.J, refilled in place by each kinematics pass).
+        self._frame_supports = np.zeros((3, model.nv), dtype=bool)
+        for row, frame_id in enumerate((self.trunk_frame_id, *robot.sole_frame_ids)):
+            for joint in model.supports[model.frames[frame_id].parentJoint]:
+                if joint > 0:
+                    start = model.joints[joint].idx_v
+                    self._frame_supports[row, start : start + model.joints[joint].nv] = True
+        self._frame_rows = np.zeros((3, 6, model.nv))
+        self._joint_jacobians = self._data.J
         self._com_from_sub_coms = np.array([self._com_from_lower, self._com_from_upper])
         # Whether ticks try the closed form before ProxQP (tests turn it off to compare the two).
         self._closed_form = True
@@ -410,18 +420,16 @@ class WholeBodyIK:
             if lower_target is not None:
                 changes[0] += lower_target - (self._lower_from_com * data.com[0] - self._lower_from_upper * upper_com)
 
-        # The trunk's and the soles' errors to their references are the kernel's to compute, from these placements.
+        # The trunk's and the soles' Jacobians and errors to their references are the kernel's to compute, from
+        # these placements and the joints' Jacobians.
         placements = self._placements
         placements[0] = pin.updateFramePlacement(model, data, self.trunk_frame_id).homogeneous
-        rows[6:9, :nv] = pin.getFrameJacobian(model, data, self.trunk_frame_id, pin.LOCAL)[3:]
         placements[1, :3, :3] = self.trunk_rotation_reference if trunk_rotation is None else trunk_rotation
         (left, right), (left_reference, right_reference) = robot.sole_frame_ids, self.sole_references
         placements[2] = pin.updateFramePlacement(model, data, left).homogeneous
         placements[3] = left_reference.homogeneous
-        rows[9:15, :nv] = pin.getFrameJacobian(model, data, left, pin.LOCAL)
         placements[4] = pin.updateFramePlacement(model, data, right).homogeneous
         placements[5] = right_reference.homogeneous
-        rows[15:21, :nv] = pin.getFrameJacobian(model, data, right, pin.LOCAL)
 
         if self._standing_joints is None:
             posture_step = pin.difference(model, q, robot.q_standing)[self._joint_step_slice]
@@ -434,7 +442,8 @@ class WholeBodyIK:
         work = self._work
         held, at_high = self._held_joints
         found, held, at_high = kernels.ik_tick(
-            rows, changes, self._com_from_sub_coms, placements, self._columns, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
+            rows, changes, self._com_from_sub_coms, placements, self._joint_jacobians, self._frame_supports,
+            self._frame_rows, self._columns, self._task_mixing, posture_step, self._posture_weight, self._lm_damping,
             q[self._free_q_indices], self._step_bound, self._lower_position, self._upper_position, held, at_high,
             self._multiplier_tolerance, CLOSED_FORM_ATTEMPTS, self._initialised and self._closed_form,
             self._task_sqrt_weights, *work,
@@ -761,6 +770,8 @@ class _Kinematics:
         self._model, self.data, self._robot = model, ik._feedforward_data, robot
         self._lower_from_com, self._lower_from_upper = ik._lower_from_com, ik._lower_from_upper
         self._trunk_frame_id = ik.trunk_frame_id
+        self._frame_supports, self._trunk_rows = ik._frame_supports, np.zeros((6, model.nv))
+        self._joint_jacobians = self.data.J
         self._standing_joints = robot.q_standing[7:].copy() if ik._one_dof_joints else None
         self._key: bytes | None = None
         self.tasks = np.zeros((9, model.nv))
@@ -793,14 +804,18 @@ class _Kinematics:
             data.oMi[right_ankle].translation, self._lower_from_com, self._lower_from_upper, self.tasks,
             self.lower_com, self.upper_com, self.ankle_point,
         )  # fmt: skip
-        self.tasks[6:9] = pin.getFrameJacobian(model, data, self._trunk_frame_id, pin.LOCAL)[3:]
-        self.trunk_rotation[:] = pin.updateFramePlacement(model, data, self._trunk_frame_id).rotation
         left, right = robot.sole_frame_ids
-        left_x, left_y, _ = pin.updateFramePlacement(model, data, left).translation.tolist()
-        right_x, right_y, _ = pin.updateFramePlacement(model, data, right).translation.tolist()
-        self.sole_xy = (left_x, left_y, right_x, right_y)
-        self.soles[0:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)
-        self.soles[6:12] = pin.getFrameJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)
+        trunk = pin.updateFramePlacement(model, data, self._trunk_frame_id).homogeneous
+        left_placement = pin.updateFramePlacement(model, data, left).homogeneous
+        right_placement = pin.updateFramePlacement(model, data, right).homogeneous
+        self.trunk_rotation[:] = trunk[:3, :3]
+        self.sole_xy = (float(left_placement[0, 3]), float(left_placement[1, 3]), float(right_placement[0, 3]),
+                        float(right_placement[1, 3]))  # fmt: skip
+        trunk_rows, supports, joint_jacobians = self._trunk_rows, self._frame_supports, self._joint_jacobians
+        kernels.frame_jacobian(joint_jacobians, trunk, supports[0], True, trunk_rows)
+        self.tasks[6:9] = trunk_rows[3:6]
+        kernels.frame_jacobian(joint_jacobians, left_placement, supports[1], False, self.soles[0:6])
+        kernels.frame_jacobian(joint_jacobians, right_placement, supports[2], False, self.soles[6:12])
         if self._standing_joints is None:
             self.posture_difference[:] = pin.difference(model, q, robot.q_standing)[6:]
         else:  # one-dof joints only: a plain difference of angles

@@ -40,30 +40,39 @@ _planar_sub_coms = njit(cache=True)(planar_sub_coms)
 
 @njit(cache=True)
 def ik_tick(
-    rows, changes, com_from_sub_coms, placements, columns, mixing, posture_step, posture_weight, lm_damping, positions, step_bound,
-    lower_position, upper_position, held, at_high, tolerance, attempts, closed_form, task_sqrt_weights, hessian,
-    gradient, equality, equality_target, low, high, base, tasks, task_targets, step, base_step, residuals, foot_error,
+    rows, changes, com_from_sub_coms, placements, joint_jacobians, supports, frame_rows, columns, mixing, posture_step,
+    posture_weight, lm_damping, positions, step_bound, lower_position, upper_position, held, at_high, tolerance,
+    attempts, closed_form, task_sqrt_weights, hessian, gradient, equality, equality_target, low, high, base, tasks,
+    task_targets, step, base_step, residuals, foot_error,
 ):
     """One IK tick's QP (:func:`ik_qp_terms`), its box, and, with ``closed_form``, its solution by
     :func:`closed_form_step` and what follows from it (:func:`ik_step_result`), in one call.
 
     ``changes`` (2 x 3, m) are the lower and upper CoMs' desired changes over the tick: the whole CoM's, from the
     sub-CoMs' mass shares ``com_from_sub_coms`` (2,), and the upper CoM's go into the last column of ``rows`` (rows
-    0-2 and 3-5). ``placements`` are the trunk's, the left sole's and the right sole's placements and their references (6 x 4 x
-    4 homogeneous matrices, in that order, the trunk's translations unused): their errors, the rotation vector of
-    ``R_trunkᵀ R_reference`` and ``log6(M_sole⁻¹ M_reference)``, are written into the last column of ``rows``
-    (rows 6-8, 9-14 and 15-20), and the larger of the soles' translation errors (m) into ``foot_error`` (1,).
-    ``positions`` (n,) are the free joints' positions, ``step_bound`` their ``|Δq|`` bounds (velocity limit times
-    the tick), ``lower_position`` and ``upper_position`` their limits: the box bounds each ``Δq`` by both.
-    ``held, at_high`` are the previous tick's held joints. The QP's terms, its box,
-    the step and the base's step and the residuals are written into the arrays passed after
-    ``task_sqrt_weights`` (preallocated: nothing is returned but whether the closed form found the optimum, and its
-    held joints). The dense Hessian, which only ProxQP needs, is written only when the closed form did not answer.
+    0-2 and 3-5). ``placements`` are the trunk's, the left sole's and the right sole's placements and their
+    references (6 x 4 x 4 homogeneous matrices, in that order, the trunk's translations unused): their errors, the
+    rotation vector of ``R_trunkᵀ R_reference`` and ``log6(M_sole⁻¹ M_reference)``, are written into the last
+    column of ``rows`` (rows 6-8, 9-14 and 15-20), and the larger of the soles' translation errors (m) into
+    ``foot_error`` (1,). Their local Jacobians (:func:`frame_jacobian`, from ``joint_jacobians`` and the three
+    frames' ``supports``) go into the same rows, through ``frame_rows`` (3 x 6 x nv, a buffer). ``positions`` (n,)
+    are the free joints' positions, ``step_bound`` their ``|Δq|`` bounds (velocity limit times the tick),
+    ``lower_position`` and ``upper_position`` their limits: the box bounds each ``Δq`` by both. ``held, at_high``
+    are the previous tick's held joints. The QP's terms, its box, the step and the base's step and the residuals
+    are written into the arrays passed after ``task_sqrt_weights`` (preallocated: nothing is returned but whether
+    the closed form found the optimum, and its held joints). The dense Hessian, which only ProxQP needs, is written
+    only when the closed form did not answer.
     """
     last = rows.shape[1] - 1
+    for frame in range(3):
+        frame_jacobian(joint_jacobians, placements[2 * frame], supports[frame], True, frame_rows[frame])
+    rows[6:9, :last] = frame_rows[0, 3:6]
+    rows[9:15, :last] = frame_rows[1]
+    rows[15:21, :last] = frame_rows[2]
     rows[0:3, last] = com_from_sub_coms[0] * changes[0] + com_from_sub_coms[1] * changes[1]
     rows[3:6, last] = changes[1]
-    trunk_t, trunk_reference = np.ascontiguousarray(placements[0, :3, :3].T), np.ascontiguousarray(placements[1, :3, :3])
+    trunk_t = np.ascontiguousarray(placements[0, :3, :3].T)
+    trunk_reference = np.ascontiguousarray(placements[1, :3, :3])
     rows[6:9, last] = rotation_log(trunk_t @ trunk_reference)
     for sole in range(2):
         error = placement_error(placements[2 + 2 * sole], placements[3 + 2 * sole])
@@ -144,6 +153,36 @@ def placement_error(placement, reference):
 
 
 @njit(cache=True)
+def frame_jacobian(joint_jacobians, placement, support, local, out):
+    """A frame's Jacobian from the joints' (Pinocchio's ``data.J``: 6 x nv, each column the spatial velocity at
+    the world's origin, linear then angular), as ``pin.getFrameJacobian`` gives it.
+
+    ``placement`` is the frame's (4 x 4), ``support`` (nv,) marks the columns of the joints that move it. The
+    velocity of the frame's origin is ``v + ω x p``; with ``local`` it and ``ω`` are in the frame's axes (``LOCAL``),
+    else in the world's (``LOCAL_WORLD_ALIGNED``). Written into ``out`` (6 x nv).
+    """
+    px, py, pz = placement[0, 3], placement[1, 3], placement[2, 3]
+    for column in range(joint_jacobians.shape[1]):
+        if not support[column]:
+            for row in range(6):
+                out[row, column] = 0.0
+            continue
+        wx, wy, wz = joint_jacobians[3, column], joint_jacobians[4, column], joint_jacobians[5, column]
+        linear = (joint_jacobians[0, column] + wy * pz - wz * py, joint_jacobians[1, column] + wz * px - wx * pz,
+                  joint_jacobians[2, column] + wx * py - wy * px)  # fmt: skip
+        angular = (wx, wy, wz)
+        for axis in range(3):
+            if local:
+                out[axis, column] = (placement[0, axis] * linear[0] + placement[1, axis] * linear[1]
+                                     + placement[2, axis] * linear[2])  # fmt: skip
+                out[3 + axis, column] = (placement[0, axis] * angular[0] + placement[1, axis] * angular[1]
+                                         + placement[2, axis] * angular[2])  # fmt: skip
+            else:
+                out[axis, column] = linear[axis]
+                out[3 + axis, column] = angular[axis]
+
+
+@njit(cache=True)
 def ik_qp_terms(rows, columns, mixing, posture_step, posture_weight, lm_damping):
     """The IK's QP in the free joints' step, from its rows (see ``WholeBodyIK.solve``).
 
@@ -173,7 +212,9 @@ def ik_qp_terms(rows, columns, mixing, posture_step, posture_weight, lm_damping)
 
 
 @njit(cache=True)
-def closed_form_step(tasks, damping, gradient, equality, equality_target, low, high, held, at_high, tolerance, attempts):
+def closed_form_step(
+    tasks, damping, gradient, equality, equality_target, low, high, held, at_high, tolerance, attempts
+):
     """The exact solution of the IK's QP by a short primal-dual active-set search (see
     ``WholeBodyIK._closed_form_step``): ``min ½ xᵀ (tasksᵀ tasks + damping I) x + gradientᵀ x`` subject to
     ``equality x = equality_target`` and ``low <= x <= high``.

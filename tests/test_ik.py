@@ -409,3 +409,20 @@ def test_the_compiled_rotation_and_placement_logs_are_pinocchios():
             if angle <= math.pi - 1e-2:
                 np.testing.assert_allclose(kernels.placement_error(placement.homogeneous, reference.homogeneous),
                                            pin.log6(placement.actInv(reference)).vector, atol=1e-11)  # fmt: skip
+
+
+@pytest.mark.parametrize("reference", [pin.LOCAL, pin.LOCAL_WORLD_ALIGNED])
+def test_frame_jacobians_from_the_joints_jacobians_are_pinocchios(reference):
+    """The kernels' frame Jacobians (the IK's trunk and soles, the shared kinematics' soles) are Pinocchio's, from
+    the same pass, at random configurations."""
+    robot = cached_robot("talos")
+    model, data = robot.model, robot.model.createData()
+    ik = WholeBodyIK(robot)
+    rng = np.random.default_rng(4)
+    out = np.zeros((6, model.nv))
+    for _ in range(5):
+        pin.jacobianCenterOfMass(model, data, random_configuration(robot, rng), True)
+        for row, frame_id in enumerate((ik.trunk_frame_id, *robot.sole_frame_ids)):
+            placement = pin.updateFramePlacement(model, data, frame_id).homogeneous
+            kernels.frame_jacobian(data.J, placement, ik._frame_supports[row], reference == pin.LOCAL, out)
+            np.testing.assert_allclose(out, pin.getFrameJacobian(model, data, frame_id, reference), atol=1e-13)
