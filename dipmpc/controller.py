@@ -223,13 +223,13 @@ class BalanceController:
         if planning:
             state = robot.pendulum_state(q, v)
             leans = state.sagittal.theta1_rad, state.frontal.theta1_rad
-            lower_com, upper_com = state.lower_com_m, state.upper_com_m
+            sub_coms = np.array([state.lower_com_m, state.upper_com_m])
         else:
             # Between plans only rod 1's leans and the sub-CoMs are needed, which the kinematics the feed-forward
             # shares hold: rod 1 points from the ankle point to the lower CoM (see dipmpc.mapping).
             state = functools.partial(robot.pendulum_state, q.copy(), v.copy())
-            lower_com, upper_com = measured.lower_com, measured.upper_com
-            rod = lower_com - measured.ankle_point
+            sub_coms = measured.sub_coms
+            rod = measured.lower_com - measured.ankle_point
             leans = math.atan2(rod[0], rod[2]), math.atan2(rod[1], rod[2])
         if self._fallen or abs(leans[0]) > FALL_LEAN_RAD or abs(leans[1]) > FALL_LEAN_RAD:
             self._fallen = True
@@ -241,16 +241,13 @@ class BalanceController:
         now = self._ticks_since_plan
         self._ticks_since_plan += 1
         plan = self._plan
-        positions, steps, rates, accelerations = self._planned
-        planned, step, rate, acceleration = positions[now], steps[now], rates[now], accelerations[now]
+        positions, _, step_rates, accelerations = self._planned
+        planned, rate, acceleration = positions[now], step_rates[now], accelerations[now]
         # The IK integrates the reference configuration, which the joint impedance holds the robot to. Its
         # sub-CoMs move with the plan over the tick, plus a slow servo of the measured sub-CoMs onto the plan (it
-        # also takes up the impedance's steady sag); the IK is given that shift as a velocity over the tick.
-        gain = self.tracking_gain_1_s * self.tick_s
-        h = self.tick_s
-        lower_shift = step[0] + gain * (planned[0] - lower_com)
-        upper_shift = step[1] + gain * (planned[1] - upper_com)
-        result = self.ik.solve(self._configuration_ref, None, None, lower_shift / h, upper_shift / h)
+        # also takes up the impedance's steady sag); the IK is given that motion as velocities over the tick.
+        velocities = step_rates[now] + self.tracking_gain_1_s * (planned - sub_coms)
+        result = self.ik.solve(self._configuration_ref, None, None, velocities[0], velocities[1])
         # Feed-forward of the planned motion: the joint accelerations that give the sub-CoMs the plan's
         # accelerations (plus a pull onto the plan), through the inverse dynamics at the measured state.
         joint_accelerations = self.ik.accelerations(
@@ -266,7 +263,7 @@ class BalanceController:
         if not _finite(result.q_ref, result.v_ref, tau, joint_q_ref, joint_v_ref):
             return self._holding(self._non_finite_part(result, tau), start, state=state)
         self._configuration_ref = result.q_ref
-        self._hold = _Hold(joint_q_ref, joint_v_ref, tau.copy(), result.q_ref.copy())
+        self._hold = _Hold(joint_q_ref, joint_v_ref, tau, result.q_ref.copy())
         return Command(
             self._hold.q_ref, self._hold.v_ref, self._hold.tau_ff, _balancing_status(plan.status, result.status), state,
             plan, self._hold.configuration, time.perf_counter() - start,

@@ -755,7 +755,7 @@ class _Kinematics:
         soles: Left then right sole Jacobians, world-aligned axes at the sole (12 x nv).
         contact_base: Their base columns transposed, ``[J_L,base^T  J_R,base^T]`` (6 x 12).
         sole_joint_columns_t: Their joint columns transposed (nv - 6 x 12).
-        lower_com, upper_com: Sub-CoMs (3, m).
+        lower_com, upper_com: Sub-CoMs (3, m), the rows of ``sub_coms`` (2 x 3).
         ankle_point: Mid-point of the two ankle joints (3, m): the pendulum's pivot.
         com_xy, sole_xy: Ground projections of the whole CoM and of the two soles' origins (floats, m).
         trunk_rotation: Orientation of the trunk link (3 x 3).
@@ -778,8 +778,8 @@ class _Kinematics:
         self.soles = np.zeros((12, model.nv))
         self.contact_base = self.soles[:, :6].T
         self.sole_joint_columns_t = self.soles[:, 6:].T
-        self.lower_com = np.zeros(3)
-        self.upper_com = np.zeros(3)
+        self.sub_coms = np.zeros((2, 3))
+        self.lower_com, self.upper_com = self.sub_coms  # views: rows of sub_coms
         self.ankle_point = np.zeros(3)
         self.com_xy = (0.0, 0.0)
         self.sole_xy = (0.0, 0.0, 0.0, 0.0)
