@@ -614,3 +614,54 @@ def dynamics_row_shifts(
         for k in range(linear.shape[1]):
             dynamics[i, k] -= linear[i, k] + dynamics_constant[i]
     return row_from_dynamics @ dynamics
+
+
+@njit(cache=True)
+def mpc_qp_terms(
+    m1, m2, l1, gravity, inertia1, inertia2, q, dq, servo, previous_plan, shifted_map, nominal_q, projection,
+    selection, gradient_from_state, gradient_constant, bounds_from_state, lower_constant, upper_constant, push,
+    force_n, dynamics_constant, dynamics_from_state, dynamics_from_acceleration, row_from_dynamics, node_row_indices,
+    constraints,
+):
+    """One MPC plane's QP terms at the state ``(q, q̇)`` (see ``CondensedProblem.qp_terms``).
+
+    ``servo`` (4,) are the accelerations a servo adds now; ``previous_plan`` the previous plan's ``[x_0; a]`` (empty
+    for none) and ``shifted_map`` its map onto the nodes 1..N-1 of this horizon (``shifted_node_map``), where the
+    rows are made exact along it (:func:`dynamics_row_shifts`); ``push`` (4,) and ``force_n`` the push known to act
+    now. The first interval's rows of ``constraints`` are rewritten with the coefficients at ``q``.
+
+    Returns ``(finite, x0, gradient, lower, upper, coefficients)``: whether the state is finite (nothing else is
+    meaningful when not), the free state, the QP's gradient and bounds, and the pendulum's acceleration coefficients
+    at ``q`` (6 x 4).
+    """
+    n = projection.shape[0]
+    x0 = np.empty(2 * n)
+    x0[:n] = projection @ (q - nominal_q)
+    x0[n:] = projection @ dq
+    coefficients = pendulum_acceleration_coefficients(m1, m2, l1, inertia1, inertia2, q)
+    if not np.isfinite(x0).all():
+        return False, x0, gradient_constant, lower_constant, upper_constant, coefficients
+    gradient = gradient_from_state @ x0 + gradient_constant
+    shift = bounds_from_state @ x0
+    later = 0 if previous_plan.size == 0 else shifted_map.shape[0] // 12
+    q_nodes, dq_nodes, ddq_nodes = np.empty((4, 1 + later)), np.empty((4, 1 + later)), np.empty((4, 1 + later))
+    q_nodes[:, 0], dq_nodes[:, 0], ddq_nodes[:, 0] = q, dq, servo
+    if later:
+        states = (shifted_map @ previous_plan).reshape(3, 4, later)
+        for i in range(4):
+            q_nodes[i, 1:] = states[0, i] + nominal_q[i]
+            dq_nodes[i, 1:] = states[1, i]
+            ddq_nodes[i, 1:] = states[2, i]
+    shifts = dynamics_row_shifts(
+        m1, m2, l1, gravity, inertia1, inertia2, q_nodes, dq_nodes, ddq_nodes, push, force_n, projection, nominal_q,
+        dynamics_constant, dynamics_from_state, dynamics_from_acceleration, row_from_dynamics,
+    )
+    rows = row_from_dynamics.shape[0]
+    for node in range(1 + later):
+        for i in range(rows):
+            shift[node_row_indices[node, i]] += shifts[i, node]
+    # The first interval's rows are linear in the dynamics, whose coefficients on q̈ are M(q) and m1 J1 + m2 J2.
+    current = row_from_dynamics @ coefficients @ selection
+    for i in range(rows):
+        constraints[node_row_indices[0, i], :n] = current[i]
+    return True, x0, gradient, lower_constant - shift, upper_constant - shift, coefficients

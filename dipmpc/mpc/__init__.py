@@ -132,11 +132,15 @@ class PlanarPlan:
         q, dq, ddq = self._shifted_states(elapsed_s)
         return q.T, dq.T, ddq.T
 
+    @cached_property
+    def _plan_vector(self) -> np.ndarray:
+        """The plan as the QP's ``[x_0; a]``, which :meth:`CondensedProblem.shifted_node_map` maps."""
+        return np.concatenate([self._x0, self._accelerations.ravel()])
+
     def _shifted_states(self, elapsed_s: float) -> np.ndarray:
         """:meth:`shifted_nodes` as one (3, 4, N-1) array, nodes in columns."""
         problem = self._problem
-        plan = np.concatenate([self._x0, self._accelerations.ravel()])
-        states = (problem.shifted_node_map(elapsed_s) @ plan).reshape(3, 4, problem.steps - 1)
+        states = (problem.shifted_node_map(elapsed_s) @ self._plan_vector).reshape(3, 4, problem.steps - 1)
         states[0] += self._nominal_q[:, None]
         return states
 
@@ -203,30 +207,22 @@ class PlanarMPC:
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
         if q.shape != (4,) or dq.shape != (4,):
             raise ValueError(f"q and dq must have shape (4,), got {q.shape} and {dq.shape}")
-        x0 = np.concatenate([problem.projection @ (q - self.nominal_q), problem.projection @ dq])
-        if not np.isfinite(x0).all():
-            return self._fallback(np.zeros_like(x0), PlanStatus.INVALID_STATE, _zero_slack(), start, 0)
-        gradient = problem.gradient_from_state @ x0 + problem.gradient_constant
-        shift = problem.bounds_from_state @ x0
         force = float(external_force_n) if math.isfinite(external_force_n) else 0.0
-        if servo_acceleration is not None and not np.isfinite(servo_acceleration).all():
-            servo_acceleration = None
-        # The states at which the dynamics rows are evaluated exactly (see CondensedProblem.node_corrections):
-        # node 0 now, and the later nodes along the previous plan.
-        now = np.array([q, dq, np.zeros(4) if servo_acceleration is None else servo_acceleration])[:, :, None]
-        if self._previous is not None and self.predict_along_previous_plan:
-            nodes = np.concatenate([now, self._previous._shifted_states(self.replan_period_s)], axis=2)
-        else:
-            nodes = now
-        expected = self._previous.first_acceleration if self._previous is not None else None
-        rows, corrections = problem.node_corrections(self.pendulum, *nodes, force, expected)
-        shift[rows] += corrections
-        exact_rows, coefficients = problem.current_rows(self.pendulum, q)
-        constraints = self._constraints
-        constraints[exact_rows, : problem.n_free] = coefficients
-        solution, iterations = self._backend.solve(
-            gradient, constraints, problem.lower_constant - shift, problem.upper_constant - shift
-        )
+        if servo_acceleration is not None:
+            servo_acceleration = np.asarray(servo_acceleration, dtype=float)
+            if not np.isfinite(servo_acceleration).all():
+                servo_acceleration = None
+        previous = self._previous
+        terms = problem.qp_terms(
+            self.pendulum, q, dq, servo_acceleration,
+            previous._plan_vector if previous is not None and self.predict_along_previous_plan else None,
+            self.replan_period_s, self._constraints, force,
+            previous.first_acceleration if previous is not None else None,
+        )  # fmt: skip
+        if terms is None:
+            return self._fallback(np.zeros(2 * problem.n_free), PlanStatus.INVALID_STATE, _zero_slack(), start, 0)
+        x0, gradient, lower, upper = terms
+        solution, iterations = self._backend.solve(gradient, self._constraints, lower, upper)
         if solution is None or not np.isfinite(solution).all():
             return self._fallback(x0, PlanStatus.FAILED, _zero_slack(), start, iterations)
         n_acc = problem.steps * problem.n_free
@@ -273,7 +269,7 @@ class PlanarMPC:
         self.observer.applied(inputs)
         return inputs
 
-    # Evaluate the later intervals' constraints along the previous plan (see CondensedProblem.node_corrections).
+    # Evaluate the later intervals' constraints along the previous plan (see CondensedProblem.qp_terms).
     predict_along_previous_plan = True
 
     # Gains (1/s², 1/s) of the servo that holds the frozen coordinates: 10 Hz, critically damped.

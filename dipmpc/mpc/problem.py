@@ -121,49 +121,61 @@ class CondensedProblem:
     # Maps from a plan's [x_0; a] to its states moved on by a given time (s), by time (see shifted_node_map).
     _shifted_node_maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     _no_push: np.ndarray = field(default_factory=lambda: np.zeros(4), init=False, repr=False, compare=False)
+    _no_plan: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False, compare=False)
+    _no_map: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), init=False, repr=False, compare=False)
 
-    def node_corrections(
-        self, pendulum: ReconfigurablePendulum, q_nodes, dq_nodes, ddq_nodes, external_force_n: float = 0.0,
-        expected_acceleration=None,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Rows and bound shifts that make the dynamics rows of nodes ``0..k-1`` exact at given states.
+    def qp_terms(
+        self, pendulum: ReconfigurablePendulum, q, dq, servo_acceleration, previous_plan, elapsed_s: float,
+        constraints: np.ndarray, external_force_n: float = 0.0, expected_acceleration=None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The QP's free initial state, gradient and bounds at ``(q, q̇)`` (4,), with the dynamics rows made exact;
+        ``None`` when the state is not finite.
 
-        ``*_nodes`` are (4, k) arrays of coordinates, rates and accelerations, one column per node. The rows are
-        linearised about standing at rest, and are wrong far from it (the trunk bent by 0.3 rad changes the
-        inertia and the gravity torques by tens of percent). At each node the exact inverse dynamics and ground
+        The rows are linearised about standing at rest, and are wrong far from it (the trunk bent by 0.3 rad changes
+        the inertia and the gravity torques by tens of percent). At each node the exact inverse dynamics and ground
         reaction are evaluated and the bounds moved by their difference to the linear model:
 
         - node 0 is now, at the actual state: its rows' coefficients on the planned accelerations are evaluated
-          there too (:meth:`current_rows`), so its shifts are the parts that do not depend on the plan (gravity at
-          the actual lean, Coriolis and centrifugal terms, a horizontal force ``external_force_n`` (N) known to act
-          now at the CoM's height, and the accelerations (column 0 of ``ddq_nodes``) that a servo holding the
-          frozen coordinates adds to the plan's); with a force, its CoP rows also hold should the force stop
-          now (:meth:`_push_may_stop`; ``expected_acceleration`` (4,), what the plan is likely to add to the
-          servo's, e.g. the previous plan's first accelerations, gives the vertical reaction there);
-        - nodes 1..k-1 follow a trajectory the next plan will stay close to (the previous plan, moved on by the
-          time since): the constraints become exact on that trajectory, a real-time iteration on their values.
+          there too (rewritten in ``constraints``, the QP's matrix), so its shifts are the parts that do not depend
+          on the plan (gravity at the actual lean, Coriolis and centrifugal terms, a horizontal force
+          ``external_force_n`` (N) known to act now at the CoM's height, and ``servo_acceleration`` (4,), what a
+          servo holding the frozen coordinates adds to the plan's); with a force, its CoP rows also hold should the
+          force stop now (:meth:`_push_may_stop`; ``expected_acceleration`` (4,), what the plan is likely to add to
+          the servo's, e.g. the previous plan's first accelerations, gives the vertical reaction there);
+        - nodes 1..N-1 follow a trajectory the next plan will stay close to: ``previous_plan``, the previous plan's
+          ``[x_0; a]`` (``None`` for none), moved on by ``elapsed_s``. The constraints become exact on that
+          trajectory, a real-time iteration on their values.
+
+        One compiled call (:func:`dipmpc.kernels.mpc_qp_terms`) but for the push's stop.
         """
         params = pendulum.params
         push = self._no_push
         if external_force_n:
-            q_now = q_nodes[:, 0]
-            push = pendulum.push_forces(q_now, external_force_n, pendulum.com(q_now)[1])
-        shifts = kernels.dynamics_row_shifts(
+            push = pendulum.push_forces(q, external_force_n, pendulum.com(q)[1])
+        servo = self._no_push if servo_acceleration is None else servo_acceleration
+        if previous_plan is None:
+            previous_plan, shifted_map = self._no_plan, self._no_map
+        else:
+            shifted_map = self.shifted_node_map(elapsed_s)
+        finite, x0, gradient, lower, upper, coefficients = kernels.mpc_qp_terms(
             params.m1_kg, params.m2_kg, params.l1_m, params.gravity_m_s2, params.inertia1_kgm2, params.inertia2_kgm2,
-            np.ascontiguousarray(q_nodes), np.ascontiguousarray(dq_nodes), np.ascontiguousarray(ddq_nodes), push,
-            float(external_force_n), self.projection, self.nominal_q, self.dynamics_constant, self.dynamics_from_state,
-            self.dynamics_from_acceleration, self.row_from_dynamics,
-        )  # (r, k) fmt: skip
+            q, dq, servo, previous_plan, shifted_map, self.nominal_q, self.projection, self.selection,
+            self.gradient_from_state, self.gradient_constant, self.bounds_from_state, self.lower_constant,
+            self.upper_constant, push, float(external_force_n), self.dynamics_constant, self.dynamics_from_state,
+            self.dynamics_from_acceleration, self.row_from_dynamics, self.node_row_indices, constraints,
+        )  # fmt: skip
+        if not finite:
+            return None
         if external_force_n:
-            coefficients = pendulum.acceleration_coefficients(q_nodes[:, 0])
             # The vertical reaction now, were the previous plan's accelerations applied (this plan's are unknown).
-            vertical = params.total_mass_kg * params.gravity_m_s2 + forces_and_reaction(
-                params, q_nodes[:, 0], dq_nodes[:, 0], ddq_nodes[:, 0])[5]
+            vertical = params.total_mass_kg * params.gravity_m_s2 + forces_and_reaction(params, q, dq, servo)[5]
             if expected_acceleration is not None:
                 vertical += coefficients[5] @ expected_acceleration
-            shifts[:, 0] += self._push_may_stop(coefficients, push, external_force_n, vertical)
-        # Node-major, as node_row_indices.
-        return self.node_row_indices[: shifts.shape[1]].ravel(), shifts.T.ravel()
+            stop = self._push_may_stop(coefficients, push, external_force_n, vertical)
+            first_rows = self.node_row_indices[0]
+            lower[first_rows] -= stop
+            upper[first_rows] -= stop
+        return x0, gradient, lower, upper
 
     def _push_may_stop(self, coefficients: np.ndarray, push: np.ndarray, force_n: float,
                        vertical_reaction_n: float) -> np.ndarray:
@@ -216,16 +228,6 @@ class CondensedProblem:
         found = np.ascontiguousarray(full).reshape(3 * 4 * (steps - 1), -1)
         self._shifted_node_maps[key] = found
         return found
-
-    def current_rows(self, pendulum: ReconfigurablePendulum, q) -> tuple[np.ndarray, np.ndarray]:
-        """The first interval's rows of C evaluated with the inertia and Jacobians at ``q`` instead of standing.
-
-        Returns the row indices and their coefficients on the first interval's accelerations (rows x n_free):
-        together with :meth:`node_corrections` they make the first interval's constraints exact.
-        """
-        # The rows are linear in the dynamics, whose coefficients on q̈ are M(q) and m1 J1 + m2 J2.
-        coefficients = self.row_from_dynamics @ pendulum.acceleration_coefficients(q) @ self.selection
-        return self.node_row_indices[0], coefficients
 
     @property
     def n_variables(self) -> int:
@@ -358,7 +360,7 @@ def build_problem(
             node_rows[k].append((len(blocks), *kind))
             if k == 0:
                 # The interval that starts now is physical: beyond the support the foot tips now, so its CoP
-                # gives only as a last resort (and it is evaluated at the actual state, see node_corrections).
+                # gives only as a last resort (and it is evaluated at the actual state, see qp_terms).
                 slack = "cop_now_m" if slack == "cop_m" else slack
             add(on_x @ x_from_a + on_a @ select_a, on_x @ x_from_x0, low, high, slack, scale)
     for k in range(steps):
