@@ -180,6 +180,11 @@ class BalanceController:
                        **(mpc_options or {})}  # fmt: skip
         self.mpc = None if strategy == "pd" else BalanceMPC.for_robot(robot, strategy, **mpc_options)
         self._standing_tau = self.ik.feedforward(robot.q_standing).tau_Nm.copy()
+        # The times after a plan (s) of the ticks until the next one, for its sub-CoM targets: the references hold
+        # the first interval's accelerations up to its end.
+        if self.mpc is not None:
+            first_interval_s = min(mpc.problem.dt_s for mpc in self.mpc.mpcs.values())
+            self._plan_times_s = np.minimum(np.arange(self.mpc_every + 2) * self.tick_s, first_interval_s)
         self.reset()
 
     def reset(self, q: np.ndarray | None = None) -> None:
@@ -325,10 +330,9 @@ class BalanceController:
         planes = [plan.planes[plane] for plane in PLANES]
         states = [state.plane(plane) for plane in PLANES]
         initial, rates = zip(*(planar.reference(0.0) for planar in planes))
-        # The references hold the first interval's accelerations up to its end.
-        after_s = np.minimum(np.arange(self.mpc_every + 2) * self.tick_s, min(planar.dt_s for planar in planes))
         return kernels.planned_sub_coms(
-            np.array(initial), np.array(rates), np.array([planar.first_acceleration for planar in planes]), after_s,
+            np.array(initial), np.array(rates), np.array([planar.first_acceleration for planar in planes]),
+            self._plan_times_s,
             np.array([s.l1_m for s in states]), np.array([s.ankle_horizontal_m for s in states]),
             np.array([s.ankle_vertical_m for s in states]), self.tick_s,
         )  # fmt: skip
