@@ -7,7 +7,9 @@ impedance. Measured per tick with ``time.perf_counter``: ``BalanceController.ste
 whole-body IK, impedance references and feed-forward) and ``Simulation.step``. Reported: the median and p99 of
 the ticks in which the MPC ran (its plan changed), of the other ticks, the mean tick over the run, the mean
 simulation step, and the real-time factor of controller plus simulation (simulated time over the loop's wall time).
-Numbers are medians over ``--runs`` runs, with the range over runs.
+Numbers are medians over ``--runs`` runs, with the range over runs. Before them, one run per robot is not counted
+(``--warmup``): a process's first run also loads the compiled kernels from their cache and builds the QP solvers'
+workspaces, a one-time cost of ~0.5-1 s that is printed apart (``warmup_real_time_factor`` in the JSON).
 
 BLAS runs single-threaded, as in a real-time loop (on this loaded two-core machine OpenBLAS's worker threads
 stall calls by a scheduler slice, ~4 ms); set ``OPENBLAS_NUM_THREADS`` to measure otherwise.
@@ -94,6 +96,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", nargs="+", default=["talos", "g1"])
     parser.add_argument("--runs", type=int, default=3, help="runs per robot (interleaved between robots)")
+    parser.add_argument("--warmup", type=int, default=1, help="uncounted runs per robot first (default: 1)")
     parser.add_argument("--json", type=Path, help="write one row per robot to this JSON file")
     parser.add_argument("--stages", action="store_true",
                         help="after the timed runs, one instrumented run per robot timing each stage of a tick")
@@ -101,6 +104,14 @@ def main(argv=None) -> int:
     robots = {name: dipmpc.load_robot(name) for name in args.robots}
     simulations = {name: Simulation(robot, TICK_S) for name, robot in robots.items()}
     runs = {name: [] for name in robots}
+    warmup = {name: [] for name in robots}
+    for _ in range(args.warmup):
+        for name, robot in robots.items():
+            warmup[name].append(summarise(run_once(robot, simulations[name]))["real_time_factor"])
+    for name, factors in warmup.items():
+        if factors:
+            print(f"{name}: warm-up run(s), not counted: {', '.join(f'{f:.2f}' for f in factors)}x real time",
+                  file=sys.stderr)  # fmt: skip
     for repeat in range(args.runs):
         for name, robot in robots.items():
             runs[name].append(run_once(robot, simulations[name]))
@@ -111,7 +122,7 @@ def main(argv=None) -> int:
         row = {"robot": name, "strategy": "full", "tick_s": TICK_S, "mpc_every": MPC_EVERY,
                "impulse_ns": robot_runs[0]["impulse_ns"], "runs": len(summaries),
                "survived": all(not (run["fell"] or run["stepped"]) for run in robot_runs),
-               "blas_threads": os.environ["OPENBLAS_NUM_THREADS"]}  # fmt: skip
+               "blas_threads": os.environ["OPENBLAS_NUM_THREADS"], "warmup_real_time_factor": warmup[name]}  # fmt: skip
         for key in summaries[0]:
             values = [summary[key] for summary in summaries]
             row[key] = float(np.median(values))
