@@ -421,7 +421,8 @@ class WholeBodyIK:
                 changes[0] += lower_target - (self._lower_from_com * data.com[0] - self._lower_from_upper * upper_com)
 
         # The trunk's and the soles' Jacobians and errors to their references are the kernel's to compute, from
-        # these placements and the joints' Jacobians.
+        # these placements and the joints' Jacobians. The references are read each tick (a few hundred ns), so that
+        # one a user assigns to sole_references or trunk_rotation_reference takes effect.
         placements = self._placements
         placements[0] = pin.updateFramePlacement(model, data, self.trunk_frame_id).homogeneous
         placements[1, :3, :3] = self.trunk_rotation_reference if trunk_rotation is None else trunk_rotation

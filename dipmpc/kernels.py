@@ -382,8 +382,7 @@ def _cholesky_solve(factor, right):
 def acceleration_solve(
     tasks, soles, columns, task_weights, base_regularisation, joint_regularisation, posture_weight, v, com_terms,
     upper_rotation, com_gains, trunk_rotations, trunk_terms, trunk_stiffness, trunk_damping, posture_difference,
-    posture_stiffness,
-    posture_damping, sole_drifts,
+    posture_stiffness, posture_damping, sole_drifts,
 ):
     """The acceleration QP's targets and solution (see ``WholeBodyIK.accelerations``).
 

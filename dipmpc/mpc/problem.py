@@ -120,7 +120,8 @@ class CondensedProblem:
     cop_margin_m: float = 0.0  # distance (m) the CoP rows keep from the support's edges
     # Maps from a plan's [x_0; a] to its states moved on by a given time (s), by time (see shifted_node_map).
     _shifted_node_maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-    _no_push: np.ndarray = field(default_factory=lambda: np.zeros(4), init=False, repr=False, compare=False)
+    # (4,) zeros: the generalised forces of no push, and the accelerations of no servo.
+    _zeros: np.ndarray = field(default_factory=lambda: np.zeros(4), init=False, repr=False, compare=False)
     _no_plan: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False, compare=False)
     _no_map: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), init=False, repr=False, compare=False)
 
@@ -149,10 +150,10 @@ class CondensedProblem:
         One compiled call (:func:`dipmpc.kernels.mpc_qp_terms`) but for the push's stop.
         """
         params = pendulum.params
-        push = self._no_push
+        push = self._zeros
         if external_force_n:
             push = pendulum.push_forces(q, external_force_n, pendulum.com(q)[1])
-        servo = self._no_push if servo_acceleration is None else servo_acceleration
+        servo = self._zeros if servo_acceleration is None else servo_acceleration
         if previous_plan is None:
             previous_plan, shifted_map = self._no_plan, self._no_map
         else:
