@@ -43,7 +43,7 @@ import dipmpc  # noqa: E402
 from dipmpc.atomic import write_json_atomic  # noqa: E402
 from dipmpc.bounds import ankle_bound_ns, push_geometry  # noqa: E402
 from dipmpc.limits import planar_limits  # noqa: E402
-from dipmpc.mpc import PLANES, BalanceMPC, PlanarMPC, PlanStatus, plane_strategies  # noqa: E402
+from dipmpc.mpc import CONFIGURATIONS, PLANES, BalanceMPC, PlanarMPC, PlanStatus, plane_strategies  # noqa: E402
 from dipmpc.template import Push, TemplateSimulator  # noqa: E402
 
 BACKENDS = {"proxsuite-warm": "proxsuite", "proxsuite-cold": "proxsuite-cold", "daqp": "daqp", "quadprog": "quadprog",
@@ -73,10 +73,13 @@ def recorded_states(robot: dipmpc.Humanoid) -> list[dict[str, tuple[np.ndarray, 
     return [dict(zip(PLANES, states)) for states in zip(*per_plane.values())]
 
 
-def replay(robot, strategy: str, horizon_s: float, backend: str, states) -> tuple[np.ndarray, int]:
-    """Wall time (s) of each ``BalanceMPC.solve`` of a fresh MPC fed ``states`` in order, and how many of its plans
-    failed (the solver did not converge)."""
-    mpc = BalanceMPC.for_robot(robot, strategy, horizon_s=horizon_s, backend=backend)
+def replay(
+    robot, strategy: str, horizon_s: float, backend: str, states, configuration: str = "standing"
+) -> tuple[np.ndarray, int]:
+    """Wall time (s) of each ``BalanceMPC.solve`` of a fresh MPC (options :data:`CONFIGURATIONS` ``[configuration]``)
+    fed ``states`` in order, and how many of its plans failed (the solver did not converge)."""
+    options = {"horizon_s": horizon_s, "backend": backend, **CONFIGURATIONS[configuration]}
+    mpc = BalanceMPC.for_robot(robot, strategy, **options)
     times = np.empty(len(states))
     failed = 0
     for index, state in enumerate(states):
@@ -120,6 +123,8 @@ def main(argv=None) -> int:
     parser.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=list(BACKENDS))
     parser.add_argument("--repeats", type=int, default=5, help="replays of the recorded run per measurement")
     parser.add_argument("--osqp-repeats", type=int, default=1, help="replays for osqp (~100x slower)")
+    parser.add_argument("--mpc", choices=list(CONFIGURATIONS), default="standing",
+                        help="the MPC's configuration (dipmpc.mpc.CONFIGURATIONS; the target is the standing one's)")
     parser.add_argument("--json", type=Path, help="write one row per measurement to this JSON file")
     args = parser.parse_args(argv)
     robot = dipmpc.load_robot(args.robot)
@@ -138,7 +143,7 @@ def main(argv=None) -> int:
         for strategy, horizon_s, backend in cells:
             if backend == "osqp" and repeat >= args.osqp_repeats:
                 continue
-            replay_times, failed = replay(robot, strategy, horizon_s, BACKENDS[backend], states)
+            replay_times, failed = replay(robot, strategy, horizon_s, BACKENDS[backend], states, args.mpc)
             times[strategy, horizon_s, backend].append(replay_times)
             failures[strategy, horizon_s, backend] += failed
             probe.append(time_probe(probe_iterations, len(states) // 10))
@@ -149,7 +154,7 @@ def main(argv=None) -> int:
         calls_us = np.concatenate([r[1:] for r in replays]) * 1e6
         per_replay = [float(np.median(r[1:]) * 1e6) for r in replays]
         rows.append({
-            "robot": robot.name, "backend": backend, "strategy": strategy,
+            "robot": robot.name, "mpc": args.mpc, "backend": backend, "strategy": strategy,
             "plane_strategies": plane_strategies(strategy), "horizon_s": horizon_s,
             "median_us": float(np.median(calls_us)), "p99_us": float(np.percentile(calls_us, 99)),
             "replay_median_spread_us": [min(per_replay), max(per_replay)], "calls": int(calls_us.size),
@@ -162,6 +167,7 @@ def main(argv=None) -> int:
     print(f"\nmachine load: a fixed {np.median(probe_us):.0f} µs workload timed between the replays has p99 "
           f"{np.percentile(probe_us, 99):.0f} µs and max {probe_us.max():.0f} µs (load average "
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']})")
+    print(f"MPC configuration: {args.mpc} {CONFIGURATIONS[args.mpc]}")
     target = next((r for r in rows if all(r[k] == v for k, v in TARGET.items() if k != "median_us")), None)
     if target is not None:
         holds = target["median_us"] <= TARGET["median_us"]

@@ -9,7 +9,14 @@ largest impulse of a 0.1 s push that the MPC recovers from on the template simul
 
 The template is pushed at the height of its CoM, as the analytic bounds assume.
 
-    python benchmarks/template_push.py [--robots talos g1] [--directions ...] [--strategies ...] [--json FILE]
+``--mpc`` picks the MPC's configuration (:data:`dipmpc.mpc.CONFIGURATIONS`): ``standing`` (the default, the robot
+loop's: 0.1 s intervals, later rows linearised about standing, pushes expected to stop at once) or
+``relinearised`` (0.05 s intervals, the rows relinearised about each tick's first plan and solved again, a detected
+push expected to last 0.1 s from its start, 0.01 kept from the reach ranges' ends), ~4x the solve time
+(``benchmarks/mpc_timing.py --mpc relinearised``).
+
+    python benchmarks/template_push.py [--robots talos g1] [--directions ...] [--strategies ...] [--mpc standing]
+                                       [--json FILE]
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ from dipmpc.atomic import write_json_atomic
 from dipmpc.bench.search import ImpulseSearch
 from dipmpc.bounds import DIRECTIONS, ankle_bound_ns, ankle_hip_bound_ns, direction_plane, push_geometry
 from dipmpc.limits import planar_limits
-from dipmpc.mpc import PlanarMPC
+from dipmpc.mpc import CONFIGURATIONS, PlanarMPC
 from dipmpc.optimum import largest_recoverable_push
 from dipmpc.pendulum import ReconfigurablePendulum
 from dipmpc.template import Push, TemplateSimulator
@@ -40,8 +47,9 @@ TARGET_OF_OPTIMUM = {"ankle": 0.95, "hip": 0.9, "full": 0.9}
 TARGET_FULL_OVER_ANKLE = 1.2
 
 
-def recovers(params, limits, nominal, strategy, impulse_ns, sign, height_m) -> bool:
-    mpc = PlanarMPC(params, limits, nominal, strategy, control_period_s=CONTROL_PERIOD_S)
+def recovers(params, limits, nominal, strategy, impulse_ns, sign, height_m, configuration="standing") -> bool:
+    mpc = PlanarMPC(params, limits, nominal, strategy, control_period_s=CONTROL_PERIOD_S,
+                    **CONFIGURATIONS[configuration])  # fmt: skip
     simulator = TemplateSimulator(mpc.pendulum, limits)
     push = Push(sign * impulse_ns / DURATION_S, DURATION_S, 0.0, height_m)
     run = simulator.run(lambda t, q, dq: mpc.control(q, dq), nominal, push, duration_s=DURATION_S + OBSERVE_S,
@@ -62,6 +70,8 @@ def main(argv=None) -> int:
     parser.add_argument("--robots", nargs="+", default=["talos", "g1"])
     parser.add_argument("--directions", nargs="+", default=list(DIRECTIONS), choices=list(DIRECTIONS))
     parser.add_argument("--strategies", nargs="+", default=["ankle", "hip", "full"], choices=["ankle", "hip", "full"])
+    parser.add_argument("--mpc", choices=list(CONFIGURATIONS), default="standing",
+                        help="the MPC's configuration (see above)")
     parser.add_argument("--json", type=Path, help="write one row per (robot, direction, strategy) to this file")
     args = parser.parse_args(argv)
     rows = []
@@ -77,7 +87,7 @@ def main(argv=None) -> int:
         geometry = push_geometry(robot, direction)
         optimum = largest_recoverable_push(params, limits, nominal, strategy, height, sign, DURATION_S)
         j_max = largest_recovered(
-            lambda j: recovers(params, limits, nominal, strategy, j, sign, height),
+            lambda j: recovers(params, limits, nominal, strategy, j, sign, height, args.mpc),
             [ankle_bound_ns(geometry, DURATION_S), max(RESOLUTION_NS, optimum.impulse_ns)],
         )
         rows.append({
@@ -90,7 +100,9 @@ def main(argv=None) -> int:
             "optimum_ns": optimum.impulse_ns,
             "optimum_status": optimum.status,
             "push_height_m": height + params.ankle_height_m,
+            "mpc": args.mpc,
         })  # fmt: skip
+    print(f"MPC configuration: {args.mpc} {CONFIGURATIONS[args.mpc]}")
     print_table(rows)
     print(f"\n{len(cells)} cells in {time.perf_counter() - started:.0f} s")
     if args.json:

@@ -23,7 +23,7 @@ from conftest import cached_robot
 from dipmpc.bounds import ankle_bound_ns, direction_plane, push_geometry
 from dipmpc.limits import planar_limits
 from dipmpc.mpc import PLANES, SLACK_TOLERANCE, STRATEGIES, BalanceMPC, PlanarMPC, PlanStatus
-from dipmpc.pendulum import ReconfigurablePendulum
+from dipmpc.pendulum import ReconfigurablePendulum, forces_and_reaction
 from dipmpc.template import Push, TemplateSimulator
 
 PUSH_DURATION_S = 0.1
@@ -111,8 +111,8 @@ def record_solves(mpc: PlanarMPC, ticks: list[Tick], also=None) -> None:
     """Make ``mpc`` append every solve to ``ticks``; ``also(tick)`` runs after each one."""
     solve = mpc.solve
 
-    def recording(q, dq, external_force_n=0.0, servo_acceleration=None):
-        plan = solve(q, dq, external_force_n, servo_acceleration)
+    def recording(q, dq, external_force_n=0.0, servo_acceleration=None, push_ahead_s=0.0):
+        plan = solve(q, dq, external_force_n, servo_acceleration, push_ahead_s)
         servo = None if servo_acceleration is None else np.array(servo_acceleration)
         ticks.append(Tick(np.array(q), np.array(dq), external_force_n, servo, plan))
         if also is not None:
@@ -319,7 +319,8 @@ def test_what_an_optimal_plan_applies_now_meets_every_constraint(robot_name, dir
 # Known gap (issue 4): only the first interval is evaluated exactly; the later ones are linearised about standing
 # and corrected along the previous plan, so a plan that departs from the previous one (right after a push) can
 # predict a nonlinear CoP up to ~0.19 m outside the support. The plan that is applied now stays inside it
-# (test_what_is_applied_now_...); closing this needs a full LTV relinearisation along the plan.
+# (test_what_is_applied_now_...); relinearising the rows about the plan (``relinearise=True``) closes this, at about
+# twice the solve time (test_a_relinearised_plan_keeps_its_nonlinear_cop_inside_the_support).
 @pytest.mark.xfail(reason="later intervals linearised about standing: see the comment above", strict=False)
 @pytest.mark.parametrize("robot_name, direction", CASES)
 def test_an_optimal_plan_predicts_a_trajectory_inside_every_constraint(robot_name, direction):
@@ -545,6 +546,152 @@ def test_unknown_options_raise_value_error():
         c.mpc("full", horizon_s=1.05, dt_s=0.1)
     with pytest.raises(ValueError):
         c.mpc("full").solve(c.nominal_q, np.zeros(4), servo_acceleration=np.zeros(3))
+    with pytest.raises(ValueError, match="push_duration_s"):
+        c.mpc("full", push_duration_s=-0.1)
+    with pytest.raises(ValueError, match="reach_margin"):
+        c.mpc("full", reach_margin=-0.01)
+
+
+# --- relinearisation, push duration, reach margin -------------------------------------------------------------------
+
+def exact_rows(c: Case, problem, x0, accelerations, servo, force_n):
+    """The dynamics rows' values (N x r) of a plan on the nonlinear pendulum, the push acting at node 0 only."""
+    pendulum = c.pendulum
+    n, steps = problem.n_free, problem.steps
+    states = (problem.start_from_state @ x0 + problem.start_from_acceleration @ accelerations).reshape(steps, 2 * n)
+    values = []
+    for k in range(steps):
+        q = problem.nominal_q + problem.selection @ states[k, :n]
+        dq = problem.selection @ states[k, n:]
+        ddq = problem.selection @ accelerations[k * n : (k + 1) * n] + (servo if k == 0 else 0.0)
+        dynamics = forces_and_reaction(c.params, q, dq, ddq)
+        if k == 0 and force_n:
+            dynamics[:4] -= pendulum.push_forces(q, force_n, pendulum.com(q)[1])
+            dynamics[4] -= force_n
+        values.append(problem.row_from_dynamics @ dynamics)
+    return np.array(values)
+
+
+def linear_rows(problem, constraints, lower, upper, accelerations):
+    """The values (N x r) the QP's dynamics rows give a plan, in the units of :func:`exact_rows`: each row is
+    ``row_lower <= C a + c <= row_upper``, its constant recovered from whichever bound is finite."""
+    values = []
+    for k in range(problem.steps):
+        rows = problem.node_row_indices[k]
+        on_plan = constraints[rows, : accelerations.size] @ accelerations
+        finite_low = problem.dynamics_row_lower > -1e19
+        constant = np.where(finite_low, problem.dynamics_row_lower - lower[rows],
+                            problem.dynamics_row_upper - upper[rows])  # fmt: skip
+        values.append(on_plan + constant)
+    return np.array(values)
+
+
+@pytest.mark.parametrize("strategy", ["hip", "full"])
+def test_relinearised_rows_are_exact_on_the_plan_and_first_order_around_it(strategy):
+    """Far from standing (folded at the hip by 0.6 rad, moving, pushed), the relinearised rows give the exact
+    nonlinear rows on the plan they are built about, and differ from them by second-order terms beside it: halving
+    a step quarters the error. The rows about standing are off by more than the relinearised ones' whole step."""
+    c = case("g1", "forward")
+    mpc = c.mpc(strategy, dt_s=0.05)
+    problem = mpc.problem
+    rng = np.random.default_rng(4)
+    q = c.nominal_q + np.array([-0.1, 0.5, 0.0, 0.0])
+    dq = np.array([-0.3, 1.5, 0.0, 0.0])
+    force, servo = 60.0 * c.sign, np.zeros(4)
+    x0, gradient, lower, upper, stop = problem.qp_terms(mpc.pendulum, q, dq, servo, None, 0.005,
+                                                        mpc._constraints, force)  # fmt: skip
+    about = 2.0 * rng.standard_normal(problem.steps * problem.n_free)
+    constraints, low, high = problem.constraints.copy(), lower.copy(), upper.copy()
+    problem.relinearised_rows(mpc.pendulum, x0, about, q, servo, constraints, low, high, np.zeros(0), force)
+    exact = exact_rows(c, problem, x0, about, servo, force)
+    scale = np.abs(exact).max()
+    np.testing.assert_allclose(linear_rows(problem, constraints, low, high, about), exact, atol=1e-6 * scale)
+    direction = rng.standard_normal(about.size)
+    errors = []
+    for step in (0.4, 0.2):
+        moved = about + step * direction
+        errors.append(np.abs(linear_rows(problem, constraints, low, high, moved)
+                             - exact_rows(c, problem, x0, moved, servo, force)).max())  # fmt: skip
+    assert 3.0 < errors[0] / errors[1] < 5.0, errors
+    standing_error = np.abs(linear_rows(problem, mpc._constraints, lower, upper, about) - exact).max()
+    assert standing_error > errors[0], (standing_error, errors)
+
+
+def test_push_nodes_ahead_counts_the_nodes_that_start_before_the_push_ends():
+    problem = case("talos", "forward").mpc("hip", dt_s=0.05).problem
+    ahead_s = (0.0, -1.0, math.nan, 0.01, 0.05, 0.0501, 0.1, 0.12, 10.0, math.inf)
+    last = problem.steps - 1
+    assert [problem.push_nodes_ahead(t) for t in ahead_s] == [0, 0, 0, 0, 0, 1, 1, 2, last, last]
+
+
+def test_the_observer_ages_a_push_while_it_lasts():
+    """The disturbance observer's push age grows by one period per call while the push lasts (from one period at
+    its first sight: it began in the period before) and drops to zero once it is gone."""
+    c = case("talos", "forward")
+    mpc = c.mpc("ankle", push_duration_s=PUSH_DURATION_S)
+    ages = []
+    simulator = TemplateSimulator(mpc.pendulum, c.limits)
+
+    def control(t, q, dq):
+        inputs = mpc.control(q, dq)
+        ages.append((t, mpc.observer.push_age_s))
+        return inputs
+
+    simulator.run(control, c.nominal_q, c.push(SMALL_PUSH), 0.2, CONTROL_PERIOD_S)
+    for t, age in ages:
+        if CONTROL_PERIOD_S / 2 < t < PUSH_DURATION_S - CONTROL_PERIOD_S / 2:
+            assert age == pytest.approx(t), (t, age)
+        elif t > PUSH_DURATION_S + 1.5 * CONTROL_PERIOD_S:
+            assert age == 0.0, (t, age)
+
+
+@pytest.mark.parametrize("strategy", ["hip", "full"])
+def test_a_relinearised_plan_keeps_its_nonlinear_cop_inside_the_support(strategy):
+    """After a push, every optimal plan of the relinearised MPC needs at its nodes, on the nonlinear pendulum, a CoP
+    inside the margin-reduced support to within the second-order error of its last step (0.5 mm); about standing,
+    the same run's plans predict CoPs further out (the xfail above)."""
+    c = case("g1", "forward")
+    worst = {}
+    for relinearise in (False, True):
+        mpc = c.mpc(strategy, dt_s=0.05, relinearise=relinearise, push_duration_s=PUSH_DURATION_S)
+        _, ticks = run_closed_loop(c, mpc, LARGE_PUSH, duration_s=0.6)
+        low, high = c.limits.cop_range_m[0] + COP_MARGIN_M, c.limits.cop_range_m[1] - COP_MARGIN_M
+        pendulum, beyond = c.pendulum, 0.0
+        for tick in ticks[1:]:
+            plan = tick.plan
+            # While pushed, the plan's first nodes expect the push (checked by the test above): from its end on.
+            if plan.status != PlanStatus.OPTIMAL or tick.external_force_n:
+                continue
+            for k in range(1, plan.ddq.shape[0]):
+                cop = pendulum.cop(plan.q[k], plan.dq[k], plan.ddq[k])
+                beyond = max(beyond, cop - high, low - cop)
+        worst[relinearise] = beyond
+    assert worst[True] < 5e-4, worst
+    assert worst[False] > worst[True], worst
+
+
+def test_a_reach_margin_keeps_plans_inside_the_narrowed_ranges():
+    c = case("g1", "forward")
+    margin = 0.01
+    mpc = c.mpc("full", reach_margin=margin)
+    run, ticks = run_closed_loop(c, mpc, LARGE_PUSH, duration_s=0.6)
+    reach, standing = c.limits.reach, shape(c, c.nominal_q)
+    ranges = {"theta1": reach.theta1_rad, "hip": reach.hip_angle_rad, "k1": reach.k1, "k2": reach.k2}
+    # g1 stands with k1 0.008 from its upper end: the margin stops at the standing posture.
+    assert reach.k1[1] - standing["k1"] < margin
+    ranges["k1"] = (reach.k1[0], float(standing["k1"]) + margin)
+    touched = 0.0
+    for tick in ticks:
+        if tick.plan.status != PlanStatus.OPTIMAL:
+            continue
+        planned = shape(c, tick.plan.q[1:])
+        for name, (lowest, highest) in ranges.items():
+            assert np.all(planned[name] >= lowest + margin - SOFT_ROW_TOLERANCE), name
+            assert np.all(planned[name] <= highest - margin + SOFT_ROW_TOLERANCE), name
+            touched = max(touched, float(np.max(planned[name] - (highest - margin))),
+                          float(np.max(lowest + margin - planned[name])))  # fmt: skip
+    # The large push drives some coordinate to the narrowed range's end: the rows bind.
+    assert touched > -1e-3
 
 
 # --- back-ends ----------------------------------------------------------------------------------------------------

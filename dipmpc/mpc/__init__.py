@@ -23,6 +23,15 @@ from .problem import SLACKS, STRATEGIES, CondensedProblem, MPCWeights, build_pro
 from .solvers import BACKENDS, make_backend
 
 PLANES = ("sagittal", "frontal")
+# Named sets of PlanarMPC / BalanceMPC options. "standing", the defaults: 0.1 s intervals, later rows about standing,
+# pushes expected to stop at once; what the robot loop runs (median ~150-220 µs a solve, both planes).
+# "relinearised": 0.05 s intervals, rows relinearised about each tick's first plan, a detected push expected to last
+# the benchmark protocol's 0.1 s, 0.01 kept from the reach ranges' ends: the hip strategy recovers from pushes
+# 2-14 % larger on the template (docs/template_push_relinearised.json), for 5-8x the solve time.
+CONFIGURATIONS = {
+    "standing": {},
+    "relinearised": {"dt_s": 0.05, "relinearise": True, "push_duration_s": 0.1, "reach_margin": 0.01},
+}
 # Slack below this counts as none (m of CoP, or k / rad for the reach): ten times the QP's accuracy.
 SLACK_TOLERANCE = 1e-4
 
@@ -157,7 +166,21 @@ class PlanarMPC:
         horizon_s, dt_s: Horizon and interval length (s); the horizon is a whole number of intervals.
         weights: Cost weights.
         cop_margin_m: Distance kept from the support's edges (m).
+        reach_margin: Distance kept from the reach ranges' ends (rad for the lean and the hip angle, k for the mass
+            positions; less where the standing posture is nearer to an end): the plan meets the ranges at its nodes,
+            and the motion between nodes may pass them by a little.
         control_period_s: How often :meth:`control` is called (s), for its disturbance observer.
+        push_duration_s: How long (s) a push lasts from its start, as far as :meth:`control` predicts: a push its
+            observer detects is expected to go on at the estimated force until then (the benchmark protocol's
+            pushes last 0.1 s). ``None``: every push is expected to stop now. Either way the plan is redone at
+            every call from the push then observed.
+        relinearise: After the QP about standing, linearise the dynamics rows about its plan (values and slopes)
+            and solve again (a step of sequential quadratic programming): about twice the solve time at the same
+            intervals, for plans that stay right far from standing (large hip angles). The ``hip`` and ``ankle``
+            QPs then also keep the forces that hold their masses within their ranges: a hip swung back fast pulls
+            G1's upper mass outward harder than its force (>= 0) can hold. About standing those rows are wrong where
+            they would bind (the centrifugal force has no slope at rest) and cost TALOS's forward hip recovery a
+            third.
         backend: ``"proxsuite"`` (warm-started dense workspace), ``"proxsuite-cold"``, or a qpsolvers solver
             (``"daqp"``, ``"quadprog"``, ``"osqp"``).
     """
@@ -172,8 +195,11 @@ class PlanarMPC:
         dt_s: float = 0.1,
         weights: MPCWeights | None = None,
         cop_margin_m: float = 0.003,
+        reach_margin: float = 0.0,
         backend: str = "proxsuite",
         control_period_s: float = 0.01,
+        push_duration_s: float | None = None,
+        relinearise: bool = False,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
@@ -185,22 +211,32 @@ class PlanarMPC:
         self.nominal_q = np.array(nominal_q, dtype=float)
         self.weights = weights or MPCWeights()
         self.problem = build_problem(
-            self.pendulum, limits, self.nominal_q, strategy, horizon_s, dt_s, self.weights, cop_margin_m
+            self.pendulum, limits, self.nominal_q, strategy, horizon_s, dt_s, self.weights, cop_margin_m, reach_margin,
+            hold_force_rows=bool(relinearise),
         )
         self.backend_name = backend
         self._backend = make_backend(self.problem, backend)
         self._previous: PlanarPlan | None = None
         self.observer = DisturbanceObserver(self.pendulum, control_period_s)
         self.replan_period_s = control_period_s
+        if push_duration_s is not None and not push_duration_s >= 0.0:
+            raise ValueError(f"push_duration_s = {push_duration_s} must be >= 0 s, or None for pushes that stop now")
+        self.push_duration_s = push_duration_s
+        self.relinearise = bool(relinearise)
         # The constraint matrix, whose first-interval rows each solve re-evaluates at the actual state.
         self._constraints = self.problem.constraints.copy()
+        # The relinearised QP's: every dynamics row is rewritten at each solve, the other rows never change.
+        self._relinearised_constraints = self.problem.constraints.copy() if relinearise else None
 
-    def solve(self, q, dq, external_force_n: float = 0.0, servo_acceleration=None) -> PlanarPlan:
+    def solve(
+        self, q, dq, external_force_n: float = 0.0, servo_acceleration=None, push_ahead_s: float = 0.0
+    ) -> PlanarPlan:
         """Plan from the current pendulum state ``(q, q̇)``; never raises on a bad numeric state.
 
         ``external_force_n`` is a horizontal force (N) known to act on the body now, at the CoM's height (e.g.
-        estimated by :class:`DisturbanceObserver`); ``servo_acceleration`` (4,) are accelerations a lower-level
-        servo adds to the plan's now (:meth:`servo_acceleration`). The plan's first interval accounts for both.
+        estimated by :class:`DisturbanceObserver`), and expected to go on for ``push_ahead_s`` (s);
+        ``servo_acceleration`` (4,) are accelerations a lower-level servo adds to the plan's now
+        (:meth:`servo_acceleration`). The plan accounts for both.
         """
         start = time.perf_counter()
         problem = self.problem
@@ -217,15 +253,24 @@ class PlanarMPC:
             self.pendulum, q, dq, servo_acceleration,
             previous._plan_vector if previous is not None and self.predict_along_previous_plan else None,
             self.replan_period_s, self._constraints, force,
-            previous.first_acceleration if previous is not None else None,
+            previous.first_acceleration if previous is not None else None, push_ahead_s if force else 0.0,
         )  # fmt: skip
         if terms is None:
             return self._fallback(np.zeros(2 * problem.n_free), PlanStatus.INVALID_STATE, _zero_slack(), start, 0)
-        x0, gradient, lower, upper = terms
+        x0, gradient, lower, upper, stop = terms
         solution, iterations = self._backend.solve(gradient, self._constraints, lower, upper)
         if solution is None or not np.isfinite(solution).all():
             return self._fallback(x0, PlanStatus.FAILED, _zero_slack(), start, iterations)
         n_acc = problem.steps * problem.n_free
+        if self.relinearise:
+            constraints = self._relinearised_constraints
+            problem.relinearised_rows(self.pendulum, x0, solution[:n_acc], q, servo_acceleration, constraints, lower,
+                                      upper, stop, force, push_ahead_s if force else 0.0)  # fmt: skip
+            relinearised, more = self._backend.solve(gradient, constraints, lower, upper)
+            iterations += more
+            # Should the second QP fail, the first plan stands: it is sound about standing.
+            if relinearised is not None and np.isfinite(relinearised).all():
+                solution = relinearised
         slack = {name: max(0.0, float(solution[column])) for name, column in problem.slack_columns.items()}
         status = PlanStatus.SLACK if max(slack.values()) > SLACK_TOLERANCE else PlanStatus.OPTIMAL
         plan = PlanarPlan(
@@ -262,7 +307,10 @@ class PlanarMPC:
             return self.pendulum.inverse_dynamics(self.nominal_q, np.zeros(4), np.zeros(4))
         force = self.observer.update(q, dq)
         servo = self.servo_acceleration(q, dq)
-        plan = self.solve(q, dq, force, servo)
+        ahead = 0.0
+        if force and self.push_duration_s is not None:
+            ahead = max(0.0, self.push_duration_s - self.observer.push_age_s)
+        plan = self.solve(q, dq, force, servo, ahead)
         command = plan.first_acceleration + servo
         push = self.pendulum.push_forces(q, force, self.pendulum.com(q)[1]) if force else None
         inputs = self.pendulum.inverse_dynamics(q, dq, command, push)
@@ -291,6 +339,8 @@ class DisturbanceObserver:
     Between two calls the inputs were constant; the generalised force the model cannot explain,
     ``f = M q̈ + b - S u`` with ``q̈`` the finite difference of the rates, is attributed to a horizontal force at
     the CoM's height (least squares). Estimates below ``threshold_n`` count as none (model noise).
+    ``push_age_s`` is how long (s) the push estimated now has been going on: it began during the period before it
+    was first seen.
     """
 
     def __init__(self, pendulum: ReconfigurablePendulum, period_s: float, threshold_n: float = 5.0):
@@ -299,9 +349,11 @@ class DisturbanceObserver:
         self.threshold_n = threshold_n
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self._inputs: np.ndarray | None = None
+        self.push_age_s = 0.0
 
     def reset(self) -> None:
         self._previous, self._inputs = None, None
+        self.push_age_s = 0.0
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> float:
         """The force (N) acting now, estimated from the state change since the last call."""
@@ -316,6 +368,7 @@ class DisturbanceObserver:
             direction = pendulum.push_forces(middle_q, 1.0, pendulum.com(middle_q)[1])
             estimate = float(direction @ unexplained / (direction @ direction))
             force = estimate if abs(estimate) > self.threshold_n and math.isfinite(estimate) else 0.0
+        self.push_age_s = self.push_age_s + self.period_s if force else 0.0
         self._previous = (q.copy(), dq.copy())
         return force
 
@@ -362,7 +415,8 @@ class BalanceMPC:
         limits: Limits per plane.
         nominal: Standing pendulum coordinates per plane; defaults to upright with the masses mid-range.
         planes: Which planes to control.
-        **options: ``weights``, ``cop_margin_m``, ``backend`` (see :class:`PlanarMPC`).
+        **options: ``weights``, ``cop_margin_m``, ``reach_margin``, ``backend``, ``relinearise`` (see
+            :class:`PlanarMPC`).
 
     Use :meth:`for_robot` to take all of these from a :class:`~dipmpc.humanoid.Humanoid`.
     """
@@ -441,5 +495,5 @@ def _upright(params: PendulumParameters, limits: PlanarLimits) -> np.ndarray:
 
 
 __all__ = [
-    "BACKENDS", "BalanceMPC", "DisturbanceObserver", "MPCWeights", "plane_strategies", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
+    "BACKENDS", "BalanceMPC", "CONFIGURATIONS", "DisturbanceObserver", "MPCWeights", "plane_strategies", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
 ]  # fmt: skip

@@ -117,20 +117,30 @@ class CondensedProblem:
     dynamics_from_acceleration: np.ndarray = None  # (6 x n_free)
     # Per dynamics row (r,): +1 for a CoP row bounded above (the front edge), -1 below (the back edge), 0 otherwise.
     cop_row_sides: np.ndarray = None
+    # Bounds (r,) of each dynamics row on the exact dynamics d, row_lower <= row_from_dynamics @ d <= row_upper
+    # (the CoP inside the margin-reduced support, the inputs within their limits), for relinearised_rows.
+    dynamics_row_lower: np.ndarray = None
+    dynamics_row_upper: np.ndarray = None
+    # The states x_0..x_{N-1} at the intervals' starts, from x_0 and from the accelerations (2 n N x 2 n, x N n).
+    start_from_state: np.ndarray = None
+    start_from_acceleration: np.ndarray = None
+
     cop_margin_m: float = 0.0  # distance (m) the CoP rows keep from the support's edges
     # Maps from a plan's [x_0; a] to its states moved on by a given time (s), by time (see shifted_node_map).
     _shifted_node_maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     # (4,) zeros: the generalised forces of no push, and the accelerations of no servo.
     _zeros: np.ndarray = field(default_factory=lambda: np.zeros(4), init=False, repr=False, compare=False)
+    _no_stop: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False, compare=False)
     _no_plan: np.ndarray = field(default_factory=lambda: np.zeros(0), init=False, repr=False, compare=False)
     _no_map: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), init=False, repr=False, compare=False)
 
     def qp_terms(
         self, pendulum: ReconfigurablePendulum, q, dq, servo_acceleration, previous_plan, elapsed_s: float,
-        constraints: np.ndarray, external_force_n: float = 0.0, expected_acceleration=None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """The QP's free initial state, gradient and bounds at ``(q, q̇)`` (4,), with the dynamics rows made exact;
-        ``None`` when the state is not finite.
+        constraints: np.ndarray, external_force_n: float = 0.0, expected_acceleration=None, push_ahead_s: float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The QP's free initial state, gradient and bounds at ``(q, q̇)`` (4,), with the dynamics rows made exact,
+        and the first interval's bound shifts for a push that may stop (zeros without a push); ``None`` when the
+        state is not finite.
 
         The rows are linearised about standing at rest, and are wrong far from it (the trunk bent by 0.3 rad changes
         the inertia and the gravity torques by tens of percent). At each node the exact inverse dynamics and ground
@@ -145,14 +155,17 @@ class CondensedProblem:
           the servo's, e.g. the previous plan's first accelerations, gives the vertical reaction there);
         - nodes 1..N-1 follow a trajectory the next plan will stay close to: ``previous_plan``, the previous plan's
           ``[x_0; a]`` (``None`` for none), moved on by ``elapsed_s``. The constraints become exact on that
-          trajectory, a real-time iteration on their values.
+          trajectory, a real-time iteration on their values. The nodes that start within ``push_ahead_s`` (s) of
+          now are expected to be pushed too, by the same force (see :class:`~dipmpc.mpc.PlanarMPC`'s
+          ``push_duration_s``).
 
         One compiled call (:func:`dipmpc.kernels.mpc_qp_terms`) but for the push's stop.
         """
         params = pendulum.params
-        push = self._zeros
+        push, height = self._zeros, 0.0
         if external_force_n:
-            push = pendulum.push_forces(q, external_force_n, pendulum.com(q)[1])
+            height = pendulum.com(q)[1]
+            push = pendulum.push_forces(q, external_force_n, height)
         servo = self._zeros if servo_acceleration is None else servo_acceleration
         if previous_plan is None:
             previous_plan, shifted_map = self._no_plan, self._no_map
@@ -162,11 +175,13 @@ class CondensedProblem:
             params.m1_kg, params.m2_kg, params.l1_m, params.gravity_m_s2, params.inertia1_kgm2, params.inertia2_kgm2,
             q, dq, servo, previous_plan, shifted_map, self.nominal_q, self.projection, self.selection,
             self.gradient_from_state, self.gradient_constant, self.bounds_from_state, self.lower_constant,
-            self.upper_constant, push, float(external_force_n), self.dynamics_constant, self.dynamics_from_state,
-            self.dynamics_from_acceleration, self.row_from_dynamics, self.node_row_indices, constraints,
+            self.upper_constant, push, float(external_force_n), self.push_nodes_ahead(push_ahead_s), height,
+            self.dynamics_constant, self.dynamics_from_state, self.dynamics_from_acceleration, self.row_from_dynamics,
+            self.node_row_indices, constraints,
         )  # fmt: skip
         if not finite:
             return None
+        stop = self._no_stop
         if external_force_n:
             # The vertical reaction now, were the previous plan's accelerations applied (this plan's are unknown).
             vertical = params.total_mass_kg * params.gravity_m_s2 + forces_and_reaction(params, q, dq, servo)[5]
@@ -176,7 +191,47 @@ class CondensedProblem:
             first_rows = self.node_row_indices[0]
             lower[first_rows] -= stop
             upper[first_rows] -= stop
-        return x0, gradient, lower, upper
+        return x0, gradient, lower, upper, stop
+
+    def push_nodes_ahead(self, push_ahead_s: float) -> int:
+        """How many nodes after node 0 start within ``push_ahead_s`` (s) of now."""
+        if not push_ahead_s > 0.0:
+            return 0
+        if push_ahead_s >= self.steps * self.dt_s:
+            return self.steps - 1
+        # A node starting as the push ends (to rounding) is not pushed.
+        return max(0, math.ceil(push_ahead_s / self.dt_s - 1e-9) - 1)
+
+    def relinearised_rows(
+        self, pendulum: ReconfigurablePendulum, x0, accelerations, q, servo_acceleration, constraints, lower, upper,
+        stop, external_force_n: float = 0.0, push_ahead_s: float = 0.0,
+    ) -> None:
+        """Rewrite the dynamics rows of ``constraints`` and their bounds ``lower``, ``upper`` linearised about the plan
+        ``accelerations`` (N n,) from the free state ``x0``: values and slopes exact on it (a step of sequential
+        quadratic programming), where :meth:`qp_terms` keeps the slopes at standing.
+
+        Far from standing the slopes matter too: the centrifugal and Coriolis terms have none at rest, the gravity
+        terms' go with the leans' cosines. ``q`` (4,) is the state (for the push's height), ``stop`` the first
+        interval's shifts from :meth:`qp_terms`; the other arguments are as there. The slopes in the state are
+        central differences of the compiled dynamics (:func:`dipmpc.kernels.mpc_relinearised_rows`), those in the
+        accelerations exact.
+        """
+        params = pendulum.params
+        servo = self._zeros if servo_acceleration is None else servo_acceleration
+        push, height = self._zeros, 0.0
+        if external_force_n:
+            height = pendulum.com(q)[1]
+            push = pendulum.push_forces(q, external_force_n, height)
+        kernels.mpc_relinearised_rows(
+            params.m1_kg, params.m2_kg, params.l1_m, params.gravity_m_s2, params.inertia1_kgm2, params.inertia2_kgm2,
+            x0, accelerations, self.start_from_state, self.start_from_acceleration, self.selection, self.nominal_q,
+            servo, push, float(external_force_n), self.push_nodes_ahead(push_ahead_s), height, self.row_from_dynamics,
+            self.dynamics_row_lower, self.dynamics_row_upper, self.node_row_indices, constraints, lower, upper,
+        )  # fmt: skip
+        if stop.size:
+            first_rows = self.node_row_indices[0]
+            lower[first_rows] -= stop
+            upper[first_rows] -= stop
 
     def _push_may_stop(self, coefficients: np.ndarray, push: np.ndarray, force_n: float,
                        vertical_reaction_n: float) -> np.ndarray:
@@ -244,10 +299,19 @@ def build_problem(
     dt_s: float,
     weights: MPCWeights,
     cop_margin_m: float,
+    reach_margin: float = 0.0,
+    hold_force_rows: bool = False,
 ) -> CondensedProblem:
-    """Condense the QP of ``strategy`` about the standing pendulum ``nominal_q`` (at rest)."""
+    """Condense the QP of ``strategy`` about the standing pendulum ``nominal_q`` (at rest).
+
+    The CoP rows keep ``cop_margin_m`` (m) from the support's edges, the reach rows ``reach_margin`` from the reach
+    ranges' ends (rad for the lean and the hip angle, k for the mass positions), or less where the standing posture is
+    nearer than that to an end. The mass-shift forces' rows are in ``full``'s QP, and in the others' too with
+    ``hold_force_rows`` (there they hold the masses: see :class:`~dipmpc.mpc.PlanarMPC`'s ``relinearise``)."""
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
+    if not reach_margin >= 0.0:
+        raise ValueError(f"reach_margin = {reach_margin} must be >= 0 (rad for the angles, k for the mass positions)")
     steps = int(round(horizon_s / dt_s))
     if steps < 2 or abs(steps * dt_s - horizon_s) > 1e-9:
         raise ValueError(f"horizon_s = {horizon_s} must be a multiple (>= 2) of dt_s = {dt_s}")
@@ -300,9 +364,10 @@ def build_problem(
         else:
             rows.append((state_part, coefficients_a, constant, _INFINITY, "cop_m", weight_n))
         row_kinds.append(("cop", bound))
-    input_rows = [(0, limits.ankle_torque_max_nm), (1, limits.hip_torque_max_nm)] if strategy != "ankle" else [
-        (0, limits.ankle_torque_max_nm)]  # fmt: skip
-    if strategy == "full":
+    input_rows = [(0, limits.ankle_torque_max_nm)]
+    if strategy != "ankle":
+        input_rows.append((1, limits.hip_torque_max_nm))
+    if strategy == "full" or hold_force_rows:
         input_rows += [(2, limits.force1_range_n), (3, limits.force2_range_n)]
     for index, bound in input_rows:
         low, high = (-bound, bound) if np.isscalar(bound) else bound
@@ -327,6 +392,8 @@ def build_problem(
         coefficients = direction @ selection
         if np.abs(coefficients).max() < 1e-12:
             continue
+        # Never past the standing posture, which some robots stand near a range's end with (g1's k1: 0.008 from it).
+        low, high = min(low + reach_margin, standing), max(high - reach_margin, standing)
         state = np.concatenate([coefficients, np.zeros(n)])
         state_rows.append((state, low - standing, high - standing))
 
@@ -375,6 +442,8 @@ def build_problem(
 
     constraints = np.array(blocks)
     bounds_from_state = np.array(from_state)
+    node_row_indices = np.array([[row for row, *_ in rows] for rows in node_rows], dtype=int)
+    row_from_dynamics = _row_from_dynamics(row_kinds, params.ankle_height_m)
     # The rows' linear model in terms of the dynamics (generalised forces S u, and the reaction beyond m g).
     dynamics_constant = np.concatenate([ACTUATION @ input_constant, np.zeros(2)])
     dynamics_from_state = np.vstack([ACTUATION @ input_from_state, np.zeros((2, n))])
@@ -412,14 +481,22 @@ def build_problem(
         input_from_state=input_from_state, input_from_acceleration=input_from_acceleration,
         cop_from_state=cop_from_state, cop_from_acceleration=cop_from_acceleration, cop_constant=cop_constant,
         reaction_from_acceleration=reaction_from_acceleration,
-        node_rows=node_rows, node_row_indices=np.array([[row for row, *_ in rows] for rows in node_rows], dtype=int),
-        row_from_dynamics=_row_from_dynamics(row_kinds, params.ankle_height_m),
+        node_rows=node_rows, node_row_indices=node_row_indices, row_from_dynamics=row_from_dynamics,
+        dynamics_row_lower=_exact_bounds(np.array(lowers)[node_row_indices[0]], row_from_dynamics @ dynamics_constant),
+        dynamics_row_upper=_exact_bounds(np.array(uppers)[node_row_indices[0]], row_from_dynamics @ dynamics_constant),
+        start_from_state=phi0, start_from_acceleration=psi0,
         cop_row_sides=np.array([(1.0 if value == cop_high else -1.0) if kind == "cop" else 0.0
                                 for kind, value in row_kinds]),
         cop_margin_m=cop_margin_m,
         dynamics_constant=dynamics_constant, dynamics_from_state=dynamics_from_state,
         dynamics_from_acceleration=dynamics_from_acceleration,
     )  # fmt: skip
+
+
+def _exact_bounds(bounds: np.ndarray, linear_constant: np.ndarray) -> np.ndarray:
+    """A dynamics row's bounds on the exact dynamics from its bounds in the QP about standing, which leave out the
+    linear model's constant part: infinite bounds stay as they are."""
+    return np.where(np.abs(bounds) < 0.5 * _INFINITY, bounds + linear_constant, bounds)
 
 
 def _row_from_dynamics(row_kinds: list[tuple[str, float]], ankle_height_m: float) -> np.ndarray:
