@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from conftest import cached_robot
 
+from dipmpc import kernels
 from dipmpc.bounds import ankle_bound_ns, direction_plane, push_geometry
 from dipmpc.limits import planar_limits
 from dipmpc.mpc import PLANES, SLACK_TOLERANCE, STRATEGIES, BalanceMPC, PlanarMPC, PlanStatus
@@ -615,6 +616,20 @@ def test_relinearised_rows_are_exact_on_the_plan_and_first_order_around_it(strat
     assert 3.0 < errors[0] / errors[1] < 5.0, errors
     standing_error = np.abs(linear_rows(problem, mpc._constraints, lower, upper, about) - exact).max()
     assert standing_error > errors[0], (standing_error, errors)
+
+
+@pytest.mark.parametrize("robot_name", ["talos", "g1"])
+def test_the_compiled_push_forces_are_the_pendulums(robot_name):
+    """The kernels' generalised push forces (the nodes a push is expected at) equal
+    :meth:`ReconfigurablePendulum.push_forces`, for pushes on either rod and leans of either sign."""
+    c = case(robot_name, "forward")
+    pendulum, rng = c.pendulum, np.random.default_rng(5)
+    top = c.params.l1_m
+    for height in (0.3 * top, 0.9 * top, 1.2 * top, c.com_height_m):
+        for _ in range(5):
+            q = c.nominal_q + np.concatenate([rng.uniform(-0.6, 0.6, 2), np.zeros(2)])
+            np.testing.assert_allclose(kernels.push_generalised_forces(c.params.l1_m, q, height, -83.0),
+                                       pendulum.push_forces(q, -83.0, height), rtol=1e-12, atol=1e-12)  # fmt: skip
 
 
 def test_push_nodes_ahead_counts_the_nodes_that_start_before_the_push_ends():
