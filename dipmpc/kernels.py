@@ -762,6 +762,7 @@ def mpc_relinearised_rows(
         constant = (values[:, 0] - slopes @ states[start : start + 2 * n]
                     - on_acceleration @ accelerations[n * k : n * (k + 1)]
                     + slopes @ (start_from_state[start : start + 2 * n] @ x0))  # fmt: skip
+        # Bounds of 1e20 (the QP's infinity) stay infinite.
         for i in range(rows):
             row = node_row_indices[k, i]
             constraints[row, : steps * n] = on_plan[i]

@@ -249,11 +249,12 @@ class PlanarMPC:
             if not np.isfinite(servo_acceleration).all():
                 servo_acceleration = None
         previous = self._previous
+        push_ahead_s = push_ahead_s if force else 0.0
         terms = problem.qp_terms(
             self.pendulum, q, dq, servo_acceleration,
             previous._plan_vector if previous is not None and self.predict_along_previous_plan else None,
             self.replan_period_s, self._constraints, force,
-            previous.first_acceleration if previous is not None else None, push_ahead_s if force else 0.0,
+            previous.first_acceleration if previous is not None else None, push_ahead_s,
         )  # fmt: skip
         if terms is None:
             return self._fallback(np.zeros(2 * problem.n_free), PlanStatus.INVALID_STATE, _zero_slack(), start, 0)
@@ -265,7 +266,7 @@ class PlanarMPC:
         if self.relinearise:
             constraints = self._relinearised_constraints
             problem.relinearised_rows(self.pendulum, x0, solution[:n_acc], q, servo_acceleration, constraints, lower,
-                                      upper, stop, force, push_ahead_s if force else 0.0)  # fmt: skip
+                                      upper, stop, force, push_ahead_s)  # fmt: skip
             relinearised, more = self._backend.solve(gradient, constraints, lower, upper)
             iterations += more
             # Should the second QP fail, the first plan stands: it is sound about standing.

@@ -124,7 +124,6 @@ class CondensedProblem:
     # The states x_0..x_{N-1} at the intervals' starts, from x_0 and from the accelerations (2 n N x 2 n, x N n).
     start_from_state: np.ndarray = None
     start_from_acceleration: np.ndarray = None
-
     cop_margin_m: float = 0.0  # distance (m) the CoP rows keep from the support's edges
     # Maps from a plan's [x_0; a] to its states moved on by a given time (s), by time (see shifted_node_map).
     _shifted_node_maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -162,10 +161,7 @@ class CondensedProblem:
         One compiled call (:func:`dipmpc.kernels.mpc_qp_terms`) but for the push's stop.
         """
         params = pendulum.params
-        push, height = self._zeros, 0.0
-        if external_force_n:
-            height = pendulum.com(q)[1]
-            push = pendulum.push_forces(q, external_force_n, height)
+        push, height = self._push_now(pendulum, q, external_force_n)
         servo = self._zeros if servo_acceleration is None else servo_acceleration
         if previous_plan is None:
             previous_plan, shifted_map = self._no_plan, self._no_map
@@ -188,10 +184,22 @@ class CondensedProblem:
             if expected_acceleration is not None:
                 vertical += coefficients[5] @ expected_acceleration
             stop = self._push_may_stop(coefficients, push, external_force_n, vertical)
+            self._tighten_first_interval(lower, upper, stop)
+        return x0, gradient, lower, upper, stop
+
+    def _push_now(self, pendulum: ReconfigurablePendulum, q, force_n: float) -> tuple[np.ndarray, float]:
+        """The generalised forces (4,) of a push ``force_n`` (N) at the CoM's height now, and that height (m)."""
+        if not force_n:
+            return self._zeros, 0.0
+        height = pendulum.com(q)[1]
+        return pendulum.push_forces(q, force_n, height), height
+
+    def _tighten_first_interval(self, lower: np.ndarray, upper: np.ndarray, stop: np.ndarray) -> None:
+        """Move the first interval's row bounds by the push-may-stop shifts ``stop`` (none when empty)."""
+        if stop.size:
             first_rows = self.node_row_indices[0]
             lower[first_rows] -= stop
             upper[first_rows] -= stop
-        return x0, gradient, lower, upper, stop
 
     def push_nodes_ahead(self, push_ahead_s: float) -> int:
         """How many nodes after node 0 start within ``push_ahead_s`` (s) of now."""
@@ -218,20 +226,14 @@ class CondensedProblem:
         """
         params = pendulum.params
         servo = self._zeros if servo_acceleration is None else servo_acceleration
-        push, height = self._zeros, 0.0
-        if external_force_n:
-            height = pendulum.com(q)[1]
-            push = pendulum.push_forces(q, external_force_n, height)
+        push, height = self._push_now(pendulum, q, external_force_n)
         kernels.mpc_relinearised_rows(
             params.m1_kg, params.m2_kg, params.l1_m, params.gravity_m_s2, params.inertia1_kgm2, params.inertia2_kgm2,
             x0, accelerations, self.start_from_state, self.start_from_acceleration, self.selection, self.nominal_q,
             servo, push, float(external_force_n), self.push_nodes_ahead(push_ahead_s), height, self.row_from_dynamics,
             self.dynamics_row_lower, self.dynamics_row_upper, self.node_row_indices, constraints, lower, upper,
         )  # fmt: skip
-        if stop.size:
-            first_rows = self.node_row_indices[0]
-            lower[first_rows] -= stop
-            upper[first_rows] -= stop
+        self._tighten_first_interval(lower, upper, stop)
 
     def _push_may_stop(self, coefficients: np.ndarray, push: np.ndarray, force_n: float,
                        vertical_reaction_n: float) -> np.ndarray:
