@@ -113,22 +113,33 @@ def main(argv=None) -> int:
 
 def print_table(rows) -> None:
     print("\nTemplate push recovery (0.1 s push at the CoM height; impulses in N s)")
-    print(f"{'robot':<6} {'direction':<9} {'strategy':<6} {'J_max':>6} {'optimum':>8} {'of opt':>7} {'target':>7}"
-          f" {'ankle bd':>9} {'ank+hip bd':>10} {'full/ankle':>10}")  # fmt: skip
+    print(f"{'robot':<6} {'direction':<9} {'strategy':<6} {'J_max':>6} {'optimum':>8} {'of opt':>7} {'target':>9}"
+          f" {'ankle bd':>9} {'ank+hip bd':>10} {'full/ankle':>10} {'opt f/a':>7} {'1.2x needs':>10}")  # fmt: skip
     by_cell = {(r["robot"], r["direction"], r["strategy"]): r for r in rows}
     for row in rows:
         ratio = row["j_max_ns"] / row["optimum_ns"] if row["optimum_ns"] > 0 else math.nan
         target = TARGET_OF_OPTIMUM[row["strategy"]]
-        ankle = by_cell.get((row["robot"], row["direction"], "ankle"))
-        full_over_ankle = (
-            f"{row['j_max_ns'] / ankle['j_max_ns']:.2f}" if row["strategy"] == "full" and ankle and ankle["j_max_ns"] else ""
-        )
         mark = "ok" if ratio >= target else "MISS"
-        print(
+        line = (
             f"{row['robot']:<6} {row['direction']:<9} {row['strategy']:<6} {row['j_max_ns']:>6.2f} "
-            f"{row['optimum_ns']:>8.2f} {ratio:>6.2f} {mark:>4}{target:>4.2f} {row['ankle_bound_ns']:>9.2f} "
-            f"{row['ankle_hip_bound_ns']:>10.2f} {full_over_ankle:>10}"
+            f"{row['optimum_ns']:>8.2f} {ratio:>7.2f} {mark:>4} {target:>4.2f} {row['ankle_bound_ns']:>8.2f} "
+            f"{row['ankle_hip_bound_ns']:>10.2f}"
         )
+        ankle = by_cell.get((row["robot"], row["direction"], "ankle"))
+        if row["strategy"] == "full" and ankle and ankle["j_max_ns"] > 0 and row["optimum_ns"] > 0:
+            full_over_ankle = row["j_max_ns"] / ankle["j_max_ns"]
+            over_mark = "ok" if full_over_ankle >= TARGET_FULL_OVER_ANKLE else "MISS"
+            # What the model itself allows, and what the 1.2 x ankle target asks of full against its own optimum.
+            optimum_ratio = row["optimum_ns"] / ankle["optimum_ns"] if ankle["optimum_ns"] > 0 else math.nan
+            needs = TARGET_FULL_OVER_ANKLE * ankle["j_max_ns"] / row["optimum_ns"]
+            line += f" {full_over_ankle:>5.2f} {over_mark:>4} {optimum_ratio:>7.2f} {needs:>10.2f}"
+        print(line)
+    print(
+        "\nfull/ankle is the two MPC strategies' J_max ratio (target >= 1.2); opt f/a is the same ratio of the two"
+        "\noptima, the model's own; 1.2x needs is the share of its optimum full must reach for 1.2 x the ankle"
+        "\nstrategy's J_max. Where opt f/a is near 1.2, no controller of the model meets that target short of the"
+        "\noptimum itself."
+    )
     print(
         "\nWhere the ankle optimum and the analytic ankle bound differ: the bound is the linear inverted pendulum —"
         "\none point mass at constant height, the CoP jumping to the toe at once and held there for ever. The"

@@ -9,6 +9,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
@@ -196,3 +197,25 @@ def test_local_pool_and_dask_cluster_give_the_same_table(tmp_path):
     # Rerun in place: everything comes from the journal, the same numbers.
     rerun = run_push_benchmark(out_dir=tmp_path / "local", workers=1, **TINY)
     assert rerun["timing"]["trials_run"] == 0 and rerun["rows"] == local["rows"]
+
+
+# --- the template benchmark's table --------------------------------------------------------------------------------
+
+
+def test_template_table_sets_full_beside_the_optima_ratio_and_what_the_ankle_target_needs(capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import template_push
+
+    def row(strategy, j_max, optimum):
+        return {"robot": "talos", "direction": "left", "strategy": strategy, "j_max_ns": j_max,
+                "optimum_ns": optimum, "ankle_bound_ns": 9.0, "ankle_hip_bound_ns": 14.0}  # fmt: skip
+
+    template_push.print_table([row("ankle", 10.0, 10.5), row("full", 11.0, 12.6), row("hip", 11.5, 12.0)])
+    lines = {line.split()[2]: line.split() for line in capsys.readouterr().out.splitlines()
+             if line.startswith("talos ")}  # fmt: skip
+    # full: 11 / 10 = 1.10 < 1.2; the optima's own ratio 12.6 / 10.5 = 1.20; 1.2 x 10 asks 12 / 12.6 = 0.95 of it.
+    assert lines["full"][-4:] == ["1.10", "MISS", "1.20", "0.95"]
+    assert lines["full"][5:8] == ["0.87", "MISS", "0.90"]
+    # Only full has the ratio columns; every row has its own optimum's share and mark.
+    assert len(lines["ankle"]) == len(lines["hip"]) == len(lines["full"]) - 4
+    assert lines["ankle"][5:8] == ["0.95", "ok", "0.95"] and lines["hip"][5:8] == ["0.96", "ok", "0.90"]
