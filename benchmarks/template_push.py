@@ -119,20 +119,19 @@ def print_table(rows) -> None:
     for row in rows:
         ratio = row["j_max_ns"] / row["optimum_ns"] if row["optimum_ns"] > 0 else math.nan
         target = TARGET_OF_OPTIMUM[row["strategy"]]
-        mark = "ok" if ratio >= target else "MISS"
         line = (
             f"{row['robot']:<6} {row['direction']:<9} {row['strategy']:<6} {row['j_max_ns']:>6.2f} "
-            f"{row['optimum_ns']:>8.2f} {ratio:>7.2f} {mark:>4} {target:>4.2f} {row['ankle_bound_ns']:>8.2f} "
+            f"{row['optimum_ns']:>8.2f} {ratio:>7.2f} {_mark(ratio, target):>4} {target:>4.2f} {row['ankle_bound_ns']:>8.2f} "
             f"{row['ankle_hip_bound_ns']:>10.2f}"
         )
         ankle = by_cell.get((row["robot"], row["direction"], "ankle"))
         if row["strategy"] == "full" and ankle and ankle["j_max_ns"] > 0 and row["optimum_ns"] > 0:
             full_over_ankle = row["j_max_ns"] / ankle["j_max_ns"]
-            over_mark = "ok" if full_over_ankle >= TARGET_FULL_OVER_ANKLE else "MISS"
             # What the model itself allows, and what the 1.2 x ankle target asks of full against its own optimum.
             optimum_ratio = row["optimum_ns"] / ankle["optimum_ns"] if ankle["optimum_ns"] > 0 else math.nan
             needs = TARGET_FULL_OVER_ANKLE * ankle["j_max_ns"] / row["optimum_ns"]
-            line += f" {full_over_ankle:>5.2f} {over_mark:>4} {optimum_ratio:>7.2f} {needs:>10.2f}"
+            line += (f" {full_over_ankle:>5.2f} {_mark(full_over_ankle, TARGET_FULL_OVER_ANKLE):>4}"
+                     f" {optimum_ratio:>7.2f} {needs:>10.2f}")  # fmt: skip
         print(line)
     print(
         "\nfull/ankle is the two MPC strategies' J_max ratio (target >= 1.2); opt f/a is the same ratio of the two"
@@ -147,6 +146,10 @@ def print_table(rows) -> None:
         "\nabout the ankle than a point mass at the CoM), pivoting at the ankle above the sole, its CoP limited by"
         "\nthe same support edge but reached through the dynamics; and it must come to rest within the horizon."
     )
+
+
+def _mark(value: float, target: float) -> str:
+    return "ok" if value >= target else "MISS"
 
 
 if __name__ == "__main__":

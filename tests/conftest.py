@@ -24,6 +24,12 @@ def robot(request) -> dipmpc.Humanoid:
     return cached_robot(request.param)
 
 
+@pytest.fixture
+def benchmarks_importable(monkeypatch) -> None:
+    """The scripts in ``benchmarks/`` importable by name, for this test only."""
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+
 def random_configuration(robot: dipmpc.Humanoid, rng: np.random.Generator, spread: float = 1.0) -> np.ndarray:
     """A configuration around the standing posture: joints uniform in their limits (within ``spread`` rad of
     standing), the base moved by up to 0.2 m and turned by up to 0.3 rad."""

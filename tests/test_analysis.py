@@ -5,7 +5,6 @@ import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -267,8 +266,7 @@ def test_indicators_on_walk_and_run_behave_like_the_paper():
 
 
 @needs_pybullet
-def test_benchmark_prints_the_table_and_writes_figures_and_json(tmp_path, capsys, monkeypatch):
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+def test_benchmark_prints_the_table_and_writes_figures_and_json(tmp_path, capsys, benchmarks_importable):
     import paper_reproduction
 
     json_path = tmp_path / "rows.json"

@@ -9,7 +9,6 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 
@@ -202,8 +201,7 @@ def test_local_pool_and_dask_cluster_give_the_same_table(tmp_path):
 # --- the template benchmark's table --------------------------------------------------------------------------------
 
 
-def test_template_table_sets_full_beside_the_optima_ratio_and_what_the_ankle_target_needs(capsys, monkeypatch):
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+def test_template_table_sets_full_beside_the_optima_ratio_and_what_the_ankle_target_needs(capsys, benchmarks_importable):
     import template_push
 
     def row(strategy, j_max, optimum):
