@@ -183,6 +183,8 @@ class PlanarMPC:
             third.
         backend: ``"proxsuite"`` (warm-started dense workspace), ``"proxsuite-cold"``, or a qpsolvers solver
             (``"daqp"``, ``"quadprog"``, ``"osqp"``).
+        friction_coefficient: With a value μ, the plan's horizontal ground reaction stays within μ times the vertical
+            one at every interval (the friction the feet can pass along the plane's axis); none when ``None``.
     """
 
     def __init__(
@@ -200,6 +202,7 @@ class PlanarMPC:
         control_period_s: float = 0.01,
         push_duration_s: float | None = None,
         relinearise: bool = False,
+        friction_coefficient: float | None = None,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
@@ -212,7 +215,7 @@ class PlanarMPC:
         self.weights = weights or MPCWeights()
         self.problem = build_problem(
             self.pendulum, limits, self.nominal_q, strategy, horizon_s, dt_s, self.weights, cop_margin_m, reach_margin,
-            hold_force_rows=bool(relinearise),
+            hold_force_rows=bool(relinearise), friction_coefficient=friction_coefficient,
         )
         self.backend_name = backend
         self._backend = make_backend(self.problem, backend)
@@ -229,12 +232,14 @@ class PlanarMPC:
         self._relinearised_constraints = self.problem.constraints.copy() if relinearise else None
 
     def solve(
-        self, q, dq, external_force_n: float = 0.0, servo_acceleration=None, push_ahead_s: float = 0.0
+        self, q, dq, external_force_n: float = 0.0, servo_acceleration=None, push_ahead_s: float = 0.0,
+        push_height_m: float | None = None,
     ) -> PlanarPlan:
         """Plan from the current pendulum state ``(q, q̇)``; never raises on a bad numeric state.
 
-        ``external_force_n`` is a horizontal force (N) known to act on the body now, at the CoM's height (e.g.
-        estimated by :class:`DisturbanceObserver`), and expected to go on for ``push_ahead_s`` (s);
+        ``external_force_n`` is a horizontal force (N) known to act on the body now, ``push_height_m`` above the
+        pivot (the CoM's height when ``None``; e.g. estimated by :class:`DisturbanceObserver`, or by the robot's
+        :class:`~dipmpc.wholebody.observer.ExternalWrenchObserver`), and expected to go on for ``push_ahead_s`` (s);
         ``servo_acceleration`` (4,) are accelerations a lower-level servo adds to the plan's now
         (:meth:`servo_acceleration`). The plan accounts for both.
         """
@@ -244,6 +249,8 @@ class PlanarMPC:
         if q.shape != (4,) or dq.shape != (4,):
             raise ValueError(f"q and dq must have shape (4,), got {q.shape} and {dq.shape}")
         force = float(external_force_n) if math.isfinite(external_force_n) else 0.0
+        if push_height_m is not None and not math.isfinite(push_height_m):
+            force, push_height_m = 0.0, None
         if servo_acceleration is not None:
             servo_acceleration = np.asarray(servo_acceleration, dtype=float)
             if not np.isfinite(servo_acceleration).all():
@@ -254,7 +261,7 @@ class PlanarMPC:
             self.pendulum, q, dq, servo_acceleration,
             previous._plan_vector if previous is not None and self.predict_along_previous_plan else None,
             self.replan_period_s, self._constraints, force,
-            previous.first_acceleration if previous is not None else None, push_ahead_s,
+            previous.first_acceleration if previous is not None else None, push_ahead_s, push_height_m,
         )  # fmt: skip
         if terms is None:
             return self._fallback(np.zeros(2 * problem.n_free), PlanStatus.INVALID_STATE, _zero_slack(), start, 0)
@@ -266,7 +273,7 @@ class PlanarMPC:
         if self.relinearise:
             constraints = self._relinearised_constraints
             problem.relinearised_rows(self.pendulum, x0, solution[:n_acc], q, servo_acceleration, constraints, lower,
-                                      upper, stop, force, push_ahead_s)  # fmt: skip
+                                      upper, stop, force, push_ahead_s, push_height_m)  # fmt: skip
             relinearised, more = self._backend.solve(gradient, constraints, lower, upper)
             iterations += more
             # Should the second QP fail, the first plan stands: it is sound about standing.
@@ -379,6 +386,21 @@ class DisturbanceObserver:
 
 
 @dataclass(frozen=True)
+class ObservedPush:
+    """A horizontal push on one plane's pendulum, as an observer sees it now.
+
+    Attributes:
+        force_n: The force along the plane's horizontal axis (N).
+        height_m: The height of its line of action above the pendulum's pivot, the ankle point (m).
+        ahead_s: How much longer (s) it is expected to go on (0: it may stop now).
+    """
+
+    force_n: float
+    height_m: float
+    ahead_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class Plan:
     """Plans of both planes."""
 
@@ -460,8 +482,11 @@ class BalanceMPC:
             **options,
         )
 
-    def solve(self, state: PendulumState | Mapping[str, tuple]) -> Plan:
-        """Plan every plane from a :class:`~dipmpc.mapping.PendulumState` or ``{plane: (q, dq)}``."""
+    def solve(
+        self, state: PendulumState | Mapping[str, tuple], pushes: Mapping[str, ObservedPush] | None = None
+    ) -> Plan:
+        """Plan every plane from a :class:`~dipmpc.mapping.PendulumState` or ``{plane: (q, dq)}``, knowing of the
+        pushes in ``pushes`` (by plane; none by default)."""
         plans = {}
         for plane, mpc in self.mpcs.items():
             if isinstance(state, PendulumState):
@@ -469,7 +494,11 @@ class BalanceMPC:
                 q, dq = planar.q, planar.dq
             else:
                 q, dq = state[plane]
-            plans[plane] = mpc.solve(q, dq)
+            push = pushes.get(plane) if pushes else None
+            if push is None:
+                plans[plane] = mpc.solve(q, dq)
+            else:
+                plans[plane] = mpc.solve(q, dq, push.force_n, None, push.ahead_s, push.height_m)
         return Plan(plans)
 
 
@@ -496,5 +525,5 @@ def _upright(params: PendulumParameters, limits: PlanarLimits) -> np.ndarray:
 
 
 __all__ = [
-    "BACKENDS", "BalanceMPC", "CONFIGURATIONS", "DisturbanceObserver", "MPCWeights", "plane_strategies", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
+    "BACKENDS", "BalanceMPC", "CONFIGURATIONS", "DisturbanceObserver", "MPCWeights", "ObservedPush", "plane_strategies", "PLANES", "Plan", "PlanStatus", "PlanarMPC", "PlanarPlan", "STRATEGIES",
 ]  # fmt: skip

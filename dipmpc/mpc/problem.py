@@ -42,8 +42,9 @@ _SELECTIONS = {
 }
 
 # Slack families: how much each group of soft constraints had to give, in the unit given. ``cop_now_m`` is the
-# CoP of the interval that starts now (beyond it the foot tips at once), ``cop_m`` that of later intervals.
-SLACKS = ("cop_now_m", "cop_m", "capture_m", "reach")
+# CoP of the interval that starts now (beyond it the foot tips at once), ``cop_m`` that of later intervals;
+# ``friction`` the horizontal ground reaction beyond the friction's share of the vertical one, per unit of weight.
+SLACKS = ("cop_now_m", "cop_m", "capture_m", "reach", "friction")
 # Large so that slack is used only when nothing else works; the CoP now gives last. One slack covers a family's
 # rows over the whole horizon, so the penalty is exact only above the sum of their multipliers, measured up to 9e5
 # after large pushes: there a plan may take a few mm of CoP slack it could avoid (tests/test_mpc.py, issue 4).
@@ -136,6 +137,7 @@ class CondensedProblem:
     def qp_terms(
         self, pendulum: ReconfigurablePendulum, q, dq, servo_acceleration, previous_plan, elapsed_s: float,
         constraints: np.ndarray, external_force_n: float = 0.0, expected_acceleration=None, push_ahead_s: float = 0.0,
+        push_height_m: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """The QP's free initial state, gradient and bounds at ``(q, q̇)`` (4,), with the dynamics rows made exact,
         and the first interval's bound shifts for a push that may stop (zeros without a push); ``None`` when the
@@ -148,7 +150,8 @@ class CondensedProblem:
         - node 0 is now, at the actual state: its rows' coefficients on the planned accelerations are evaluated
           there too (rewritten in ``constraints``, the QP's matrix), so its shifts are the parts that do not depend
           on the plan (gravity at the actual lean, Coriolis and centrifugal terms, a horizontal force
-          ``external_force_n`` (N) known to act now at the CoM's height, and ``servo_acceleration`` (4,), what a
+          ``external_force_n`` (N) known to act now at ``push_height_m`` above the pivot (the CoM's height when
+          ``None``), and ``servo_acceleration`` (4,), what a
           servo holding the frozen coordinates adds to the plan's); with a force, its CoP rows also hold should the
           force stop now (:meth:`_push_may_stop`; ``expected_acceleration`` (4,), what the plan is likely to add to
           the servo's, e.g. the previous plan's first accelerations, gives the vertical reaction there);
@@ -161,7 +164,7 @@ class CondensedProblem:
         One compiled call (:func:`dipmpc.mpc.kernels.mpc_qp_terms`) but for the push's stop.
         """
         params = pendulum.params
-        push, height = self._push_now(pendulum, q, external_force_n)
+        push, height = self._push_now(pendulum, q, external_force_n, push_height_m)
         servo = self._zeros if servo_acceleration is None else servo_acceleration
         if previous_plan is None:
             previous_plan, shifted_map = self._no_plan, self._no_map
@@ -187,11 +190,14 @@ class CondensedProblem:
             self._tighten_first_interval(lower, upper, stop)
         return x0, gradient, lower, upper, stop
 
-    def _push_now(self, pendulum: ReconfigurablePendulum, q, force_n: float) -> tuple[np.ndarray, float]:
-        """The generalised forces (4,) of a push ``force_n`` (N) at the CoM's height now, and that height (m)."""
+    def _push_now(
+        self, pendulum: ReconfigurablePendulum, q, force_n: float, height_m: float | None = None
+    ) -> tuple[np.ndarray, float]:
+        """The generalised forces (4,) of a push ``force_n`` (N) at ``height_m`` above the pivot now (the CoM's height
+        when ``None``), and that height (m)."""
         if not force_n:
             return self._zeros, 0.0
-        height = pendulum.com(q)[1]
+        height = pendulum.com(q)[1] if height_m is None else float(height_m)
         return pendulum.push_forces(q, force_n, height), height
 
     def _tighten_first_interval(self, lower: np.ndarray, upper: np.ndarray, stop: np.ndarray) -> None:
@@ -212,7 +218,7 @@ class CondensedProblem:
 
     def relinearised_rows(
         self, pendulum: ReconfigurablePendulum, x0, accelerations, q, servo_acceleration, constraints, lower, upper,
-        stop, external_force_n: float = 0.0, push_ahead_s: float = 0.0,
+        stop, external_force_n: float = 0.0, push_ahead_s: float = 0.0, push_height_m: float | None = None,
     ) -> None:
         """Rewrite the dynamics rows of ``constraints`` and their bounds ``lower``, ``upper`` linearised about the plan
         ``accelerations`` (N n,) from the free state ``x0``: values and slopes exact on it (a step of sequential
@@ -226,7 +232,7 @@ class CondensedProblem:
         """
         params = pendulum.params
         servo = self._zeros if servo_acceleration is None else servo_acceleration
-        push, height = self._push_now(pendulum, q, external_force_n)
+        push, height = self._push_now(pendulum, q, external_force_n, push_height_m)
         kernels.mpc_relinearised_rows(
             params.m1_kg, params.m2_kg, params.l1_m, params.gravity_m_s2, params.inertia1_kgm2, params.inertia2_kgm2,
             x0, accelerations, self.start_from_state, self.start_from_acceleration, self.selection, self.nominal_q,
@@ -303,13 +309,16 @@ def build_problem(
     cop_margin_m: float,
     reach_margin: float = 0.0,
     hold_force_rows: bool = False,
+    friction_coefficient: float | None = None,
 ) -> CondensedProblem:
     """Condense the QP of ``strategy`` about the standing pendulum ``nominal_q`` (at rest).
 
     The CoP rows keep ``cop_margin_m`` (m) from the support's edges, the reach rows ``reach_margin`` from the reach
     ranges' ends (rad for the lean and the hip angle, k for the mass positions), or less where the standing posture is
     nearer than that to an end. The mass-shift forces' rows are in ``full``'s QP, and in the others' too with
-    ``hold_force_rows`` (there they hold the masses: see :class:`~dipmpc.mpc.PlanarMPC`'s ``relinearise``)."""
+    ``hold_force_rows`` (there they hold the masses: see :class:`~dipmpc.mpc.PlanarMPC`'s ``relinearise``). With a
+    ``friction_coefficient`` μ, every interval's horizontal ground reaction stays within μ times the vertical one,
+    ``|R_h| <= μ R_z``, so that a plan never asks the feet for more than they can pass by friction."""
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
     if not reach_margin >= 0.0:
@@ -380,6 +389,15 @@ def build_problem(
             low - input_constant[index], high - input_constant[index], None, 0.0,
         ))  # fmt: skip
         row_kinds.append(("input", index))
+    if friction_coefficient is not None:
+        if not (math.isfinite(friction_coefficient) and friction_coefficient > 0.0):
+            raise ValueError(f"friction_coefficient must be a positive number, got {friction_coefficient!r}")
+        # ±R_h - μ R_z <= 0 with R_z = m g + Rz_a a: the slack is in units of the weight.
+        for sign in (1.0, -1.0):
+            coefficients_a = sign * reaction_from_acceleration[0] - friction_coefficient * reaction_from_acceleration[1]
+            rows.append((np.zeros(2 * n), coefficients_a, -_INFINITY, friction_coefficient * weight_n, "friction",
+                         -weight_n))  # fmt: skip
+            row_kinds.append(("friction", sign * friction_coefficient))
 
     # Reach ranges on the predicted states x_1..x_N: θ1, θ2 - θ1, k1, k2 (those the strategy can move).
     reach = limits.reach
@@ -506,13 +524,16 @@ def _row_from_dynamics(row_kinds: list[tuple[str, float]], ankle_height_m: float
     the reaction beyond m g; see CondensedProblem).
 
     An ``("input", i)`` row bounds input ``i`` (``u = S⁻¹ (S u)``); a ``("cop", p)`` row bounds
-    ``-τ1 - h R_h - p R_z``, the ankle's moment balance with the CoP at ``p``, h the ankle's height (m).
+    ``-τ1 - h R_h - p R_z``, the ankle's moment balance with the CoP at ``p``, h the ankle's height (m); a
+    ``("friction", ±μ)`` row bounds ``±R_h - μ R_z`` (its bound holds the ``μ m g`` of the weight).
     """
     rows = np.zeros((len(row_kinds), 6))
     for i, (kind, value) in enumerate(row_kinds):
         if kind == "cop":
             rows[i, :4] = -ACTUATION_INVERSE[0]
             rows[i, 4:] = (-ankle_height_m, -value)
+        elif kind == "friction":
+            rows[i, 4:] = (math.copysign(1.0, value), -abs(value))
         else:
             rows[i, :4] = ACTUATION_INVERSE[int(value)]
     return rows

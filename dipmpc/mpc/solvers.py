@@ -9,6 +9,9 @@ from .problem import _INFINITY, CondensedProblem
 BACKENDS = ("proxsuite", "proxsuite-cold", "daqp", "quadprog", "osqp")
 # Absolute accuracy of the QP (row units: N m for the CoP and torque rows, rad or k for the reach rows).
 _TOLERANCE = 1e-5
+# ProxQP's caps of outer iterations, and of inner ones per outer (see ProxsuiteBackend).
+_MAX_ITERATIONS = 150
+_MAX_INNER_ITERATIONS = 20
 
 
 class ProxsuiteBackend:
@@ -29,9 +32,10 @@ class ProxsuiteBackend:
         settings = self.qp.settings
         settings.eps_abs = _TOLERANCE
         settings.eps_rel = 0.0
-        settings.max_iter = 1000
-        # A tick must end in bounded time: ProxQP's default inner cap (1500) lets a hard tick run for seconds.
-        settings.max_iter_in = 100
+        # A tick must end in bounded time: ProxQP's default caps let a hard instance (a robot already falling, its
+        # state far outside every constraint) run for seconds; a normal tick takes 5 to 60 iterations.
+        settings.max_iter = _MAX_ITERATIONS
+        settings.max_iter_in = _MAX_INNER_ITERATIONS
         # The slacks make every instance feasible, so an infeasibility verdict is a false alarm (it happens
         # when warm-starting from a plan with other active constraints): turn the detection off.
         settings.eps_primal_inf = 1e-12
