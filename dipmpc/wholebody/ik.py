@@ -237,7 +237,7 @@ class WholeBodyIK:
         self._data = model.createData()
         self._feedforward_data = model.createData()
         self._nq, self._nv = model.nq, model.nv
-        self.trunk_frame_id = _trunk_frame_id(robot, trunk_link)
+        self.trunk_frame_id = trunk_frame_id(robot, trunk_link)
         self.trunk_link = model.frames[self.trunk_frame_id].name
 
         locked = set(robot.arm_v_indices.tolist()) if self.arms_tied else set()
@@ -843,7 +843,7 @@ def _leg_columns(robot: Humanoid, sole_frame_id: int) -> tuple[np.ndarray, np.nd
     return np.array([model.joints[j].idx_v for j in joints]), np.array([model.joints[j].idx_q for j in joints])
 
 
-def _trunk_frame_id(robot: Humanoid, trunk_link: str | None) -> int:
+def trunk_frame_id(robot: Humanoid, trunk_link: str | None = None) -> int:
     """The frame of ``trunk_link``, or of the link where the arms and the head branch off the upper body."""
     model = robot.model
     if trunk_link is not None:

@@ -200,54 +200,100 @@ def closed_form_step(
 ):
     """The exact solution of the IK's QP by a short primal-dual active-set search (see
     ``WholeBodyIK._closed_form_step``): ``min ½ xᵀ (tasksᵀ tasks + damping I) x + gradientᵀ x`` subject to
-    ``equality x = equality_target`` and ``low <= x <= high``.
+    ``equality x = equality_target`` and ``low <= x <= high``: :func:`active_set_qp` with no inequality rows.
+    Returns ``(found, step, held, at_high)``."""
+    no_rows, no_bounds = np.zeros((0, gradient.size)), np.zeros(0)
+    no_active, no_high = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_)
+    found, step, held, at_high, _, _ = active_set_qp(
+        tasks, damping, gradient, equality, equality_target, low, high, no_rows, no_bounds, no_bounds, held, at_high,
+        no_active, no_high, tolerance, attempts,
+    )
+    return found, step, held, at_high
 
-    Each guess of the joints held at a bound leaves an equality-constrained QP in the other joints, whose Hessian
-    is still ``damping I`` plus the tasks' few rows: :func:`low_rank_equality_qp` solves it without forming it.
-    Returns ``(found, step, held, at_high)``: whether it found the optimum within ``attempts`` guesses, the step
-    (n,), and the joints held at a bound (int indices; ``at_high`` where at the upper one).
+
+@njit
+def active_set_qp(
+    tasks, damping, gradient, equality, equality_target, low, high, rows, row_low, row_high, held, at_high, active,
+    active_high, tolerance, attempts,
+):
+    """``min ½ xᵀ (tasksᵀ tasks + damping I) x + gradientᵀ x`` subject to ``equality x = equality_target``,
+    ``low <= x <= high`` and ``row_low <= rows x <= row_high``, exactly, by a short primal-dual active-set search.
+
+    Each guess holds some variables at a bound (``held``, ``at_high`` where at the upper one) and some rows at a bound
+    (``active``, ``active_high``): what is left is an equality-constrained QP in the other variables, whose Hessian is
+    still ``damping I`` plus the tasks' few rows, which :func:`low_rank_equality_qp` solves without forming it. The
+    guess is the optimum of the whole convex QP when every free variable and every other row is inside its bounds and
+    every held variable's and active row's multiplier pushes against its bound (to ``tolerance``): the KKT
+    conditions. The search starts from the given guess (the previous tick's); if that does not fit, from none; then it
+    releases what pulls away from its bound and holds what crossed one; after ``attempts`` guesses it gives up.
+    Returns ``(found, x, held, at_high, active, active_high)``.
     """
     n = gradient.size
     no_held, no_high = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_)
+    k = equality.shape[0]
     for attempt in range(attempts):
         is_free = np.ones(n, dtype=np.bool_)
-        step = np.zeros(n)
-        for k in range(held.size):
-            is_free[held[k]] = False
-            step[held[k]] = high[held[k]] if at_high[k] else low[held[k]]
+        x = np.zeros(n)
+        for i in range(held.size):
+            is_free[held[i]] = False
+            x[held[i]] = high[held[i]] if at_high[i] else low[held[i]]
         free = np.flatnonzero(is_free)
+        # The equality rows, then the active inequality rows at their bounds.
+        count = k + active.size
+        constraint = np.empty((count, n))
+        target = np.empty(count)
+        constraint[:k] = equality
+        target[:k] = equality_target
+        for i in range(active.size):
+            constraint[k + i] = rows[active[i]]
+            target[k + i] = row_high[active[i]] if active_high[i] else row_low[active[i]]
         free_tasks = np.ascontiguousarray(tasks[:, free])
-        free_equality = np.ascontiguousarray(equality[:, free])
-        # The held joints' part of the cost's slope and of the equality, moved to the free joints' side.
-        held_tasks = tasks @ step
+        free_constraint = np.ascontiguousarray(constraint[:, free])
+        # The held variables' part of the cost's slope and of the constraints, moved to the free variables' side.
+        held_tasks = tasks @ x
         linear = -(gradient[free] + free_tasks.T @ held_tasks)
-        solved, free_step, multipliers = low_rank_equality_qp(
-            damping, free_tasks, linear, free_equality, equality_target - equality @ step
+        solved, free_x, multipliers = low_rank_equality_qp(
+            damping, free_tasks, linear, free_constraint, target - constraint @ x
         )
-        if not solved:  # a straight leg, or a held joint that the equality pins too
-            return False, np.zeros(n), held, at_high
-        step[free] = free_step
-        # Comparisons with NaN are false: a non-finite step is never inside.
-        inside = (step > low) & (step < high)
+        if not solved:  # dependent constraints (a straight leg, a held variable the equality pins too)
+            return False, np.zeros(n), held, at_high, active, active_high
+        x[free] = free_x
+        # Comparisons with NaN are false: a non-finite solution is never inside.
+        inside = (x > low) & (x < high)
         pushing = np.empty(held.size, dtype=np.bool_)
         if held.size:
-            # A held joint's multiplier z closes its row of the stationarity H x + g + Eᵀ y + z = 0.
-            stationarity = damping * step + tasks.T @ (tasks @ step) + gradient + equality.T @ multipliers
-            for k in range(held.size):
-                inside[held[k]] = True  # held joints are judged by their multipliers
-                multiplier = -stationarity[held[k]]
-                pushing[k] = multiplier >= -tolerance if at_high[k] else multiplier <= tolerance
-        if inside.all() and pushing.all():
-            return True, step, held, at_high
-        if attempt == 0 and held.size:
-            # The previous tick's set no longer fits: start again from the problem without the box.
+            # A held variable's multiplier z closes its row of the stationarity H x + g + Cᵀ y + z = 0.
+            stationarity = damping * x + tasks.T @ (tasks @ x) + gradient + constraint.T @ multipliers
+            for i in range(held.size):
+                inside[held[i]] = True  # held variables are judged by their multipliers
+                multiplier = -stationarity[held[i]]
+                pushing[i] = multiplier >= -tolerance if at_high[i] else multiplier <= tolerance
+        # An active row at its upper bound must be held there by a multiplier >= 0, at its lower one by one <= 0.
+        holding = np.empty(active.size, dtype=np.bool_)
+        for i in range(active.size):
+            multiplier = multipliers[k + i]
+            holding[i] = multiplier >= -tolerance if active_high[i] else multiplier <= tolerance
+        values = rows @ x
+        is_active = np.zeros(rows.shape[0], dtype=np.bool_)
+        for i in range(active.size):
+            is_active[active[i]] = True
+        within = (values >= row_low - 1e-9 * (1.0 + np.abs(row_low))) & (values <= row_high + 1e-9 * (1.0 + np.abs(row_high)))
+        within |= is_active
+        if inside.all() and pushing.all() and within.all() and holding.all():
+            return True, x, held, at_high, active, active_high
+        if attempt == 0 and (held.size or active.size):
+            # The previous tick's guess no longer fits: start again from the problem without the inequalities.
             held, at_high = no_held, no_high
+            active, active_high = no_held, no_high
             continue
-        # Next guess: keep the held joints that push, add the ones that left the box at the bound they crossed.
+        # Next guess: keep what pushes, add what crossed a bound at the bound it crossed.
         leaving = np.flatnonzero(~inside)
         held = np.concatenate((held[pushing], leaving))
-        at_high = np.concatenate((at_high[pushing], step[leaving] >= high[leaving]))
-    return False, np.zeros(n), held, at_high
+        at_high = np.concatenate((at_high[pushing], x[leaving] >= high[leaving]))
+        crossing = np.flatnonzero(~within)
+        active = np.concatenate((active[holding], crossing))
+        active_high = np.concatenate((active_high[holding], values[crossing] > row_high[crossing]))
+    return False, np.zeros(n), held, at_high, active, active_high
 
 
 @njit
@@ -499,3 +545,347 @@ def ik_step_result(base, tasks, task_targets, joint_step, task_sqrt_weights):
     base_step = base[:, n] - np.ascontiguousarray(base[:, :n]) @ joint_step
     residuals = (task_targets - tasks @ joint_step) / task_sqrt_weights
     return base_step, residuals
+
+
+# --- the whole-body inverse dynamics (dipmpc.wholebody.dynamics) ----------------------------------------------------
+
+
+@njit
+def contact_map(sole_jacobians, corner_arms, out):
+    """The generalised force of unit corner forces (nv x 24): corner ``k``'s three columns are the transposed
+    Jacobian of the point ``corner_arms[k]`` (m, world axes, from its sole frame's origin) on that sole,
+    ``J_lin - [r]x J_ang`` with the sole's world-aligned Jacobian (``sole_jacobians``, 12 x nv)."""
+    nv = sole_jacobians.shape[1]
+    for k in range(8):
+        sole = k // 4
+        rx, ry, rz = corner_arms[k, 0], corner_arms[k, 1], corner_arms[k, 2]
+        for column in range(nv):
+            lx = sole_jacobians[6 * sole, column]
+            ly = sole_jacobians[6 * sole + 1, column]
+            lz = sole_jacobians[6 * sole + 2, column]
+            wx = sole_jacobians[6 * sole + 3, column]
+            wy = sole_jacobians[6 * sole + 4, column]
+            wz = sole_jacobians[6 * sole + 5, column]
+            # v_point = v + ω x r = v - r x ω
+            out[column, 3 * k] = lx - (ry * wz - rz * wy)
+            out[column, 3 * k + 1] = ly - (rz * wx - rx * wz)
+            out[column, 3 * k + 2] = lz - (rx * wy - ry * wx)
+
+
+@njit
+def dynamics_kinematics(
+    joint_jacobians, placements, supports, sole_references, v, com, upper_com, masses, com_velocity,
+    upper_velocity_local, upper_drift_local, waist_rotation, ankles, corners, trunk_jacobian, sole_jacobians,
+    sole_errors, sole_velocities, lower_com, upper_com_velocity, upper_drift, lower_com_velocity,
+    trunk_angular_velocity, ankle_point, corner_arms, corner_positions, contact,
+):
+    """The position- and velocity-level quantities of :meth:`InverseDynamics.update` from one Pinocchio pass.
+
+    ``placements`` holds the trunk's and the two soles' (3 x 4 x 4), ``sole_references`` the soles' references
+    (2 x 4 x 4); the subtree's velocity and drift come in the waist joint's frame (``waist_rotation`` turns them).
+    Written in place: the frames' world-aligned Jacobians and velocities, the soles' errors to their references
+    (world axes: the way to the reference's origin, and the rotation vector onto its orientation), the sub-CoMs and
+    their rates, the ankle point, the corners' arms and positions, and the contact map (:func:`contact_map`).
+    """
+    frame_jacobian(joint_jacobians, placements[0], supports[0], False, trunk_jacobian)
+    frame_jacobian(joint_jacobians, placements[1], supports[1], False, sole_jacobians[0:6])
+    frame_jacobian(joint_jacobians, placements[2], supports[2], False, sole_jacobians[6:12])
+    total, lower_kg, upper_kg = masses[0], masses[1], masses[2]
+    upper_com_velocity[:] = waist_rotation @ upper_velocity_local
+    upper_drift[:] = waist_rotation @ upper_drift_local
+    for axis in range(3):
+        lower_com[axis] = (total * com[axis] - upper_kg * upper_com[axis]) / lower_kg
+        lower_com_velocity[axis] = (total * com_velocity[axis] - upper_kg * upper_com_velocity[axis]) / lower_kg
+        ankle_point[axis] = 0.5 * (ankles[0, axis] + ankles[1, axis])
+    trunk_angular_velocity[:] = np.ascontiguousarray(trunk_jacobian[3:6]) @ v
+    sole_velocities[:] = sole_jacobians @ v
+    for side in range(2):
+        placement = placements[1 + side]
+        rotation = np.ascontiguousarray(placement[:3, :3])
+        reference = sole_references[side]
+        turn = rotation @ rotation_log(np.ascontiguousarray(rotation.T @ np.ascontiguousarray(reference[:3, :3])))
+        for axis in range(3):
+            sole_errors[6 * side + axis] = reference[axis, 3] - placement[axis, 3]
+            sole_errors[6 * side + 3 + axis] = turn[axis]
+        for corner in range(4):
+            k = 4 * side + corner
+            for axis in range(3):
+                arm = (rotation[axis, 0] * corners[corner, 0] + rotation[axis, 1] * corners[corner, 1]
+                       + rotation[axis, 2] * corners[corner, 2])  # fmt: skip
+                corner_arms[k, axis] = arm
+                corner_positions[k, axis] = arm + placement[axis, 3]
+    contact_map(sole_jacobians, corner_arms, contact)
+
+
+@njit
+def _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant):
+    """A block of rows on ``[v̇ (nv); f (24)]`` on the QP's ``y = [v̇_j; β]``: the base's columns through the left
+    sole (``v̇_b = base_constant - base_from_joints v̇_j``), each corner's force through the pyramid's generators
+    (``f_k = generators β_k``). Written into ``out``; ``constant`` gains the base's part."""
+    count, nv = on_v.shape
+    na = nv - 6
+    per_corner = generators.shape[1]
+    for i in range(count):
+        value = constant[i]
+        for b in range(6):
+            value += on_v[i, b] * base_constant[b]
+        constant[i] = value
+        for j in range(na):
+            entry = on_v[i, 6 + j]
+            for b in range(6):
+                entry -= on_v[i, b] * base_from_joints[b, j]
+            out[i, j] = entry
+        for k in range(8):
+            fx, fy, fz = on_f[i, 3 * k], on_f[i, 3 * k + 1], on_f[i, 3 * k + 2]
+            for g in range(per_corner):
+                out[i, na + per_corner * k + g] = fx * generators[0, g] + fy * generators[1, g] + fz * generators[2, g]
+
+
+@njit
+def dynamics_problem(
+    mass_matrix, bias, contact, sole_jacobians, sole_errors, sole_velocities, sole_drifts, sole_gains, generators,
+    upper_jacobian, upper_drift, masses, gravity, trunk_jacobian, trunk_drift, trunk_rotation, trunk_angular_velocity,
+    trunk_reference, trunk_rate, trunk_gains, external_force, external_arm, corner_arms_from_com, com_target,
+    relative_target, com_weight, relative_weight, trunk_weights, momentum_target, momentum_weights, q_joints,
+    v_joints, posture_q, posture_v, posture_gains, posture_weights, generator_reference, generator_weight,
+    min_normal_n, torque_limits, lower_limits, upper_limits, velocity_limits, limit_horizon_s, max_acceleration,
+):
+    """The whole-body inverse dynamics' QP in the joints' accelerations and the corner forces' generator weights,
+    scaled to a unit damping (see ``InverseDynamics``).
+
+    The variables are ``y = [v̇_j (na); β (8 x g)]``: each corner force is ``f_k = generators β_k`` with ``β_k >= 0``
+    (the friction pyramid's edges), and the floating base's accelerations follow from the joints' through the left
+    sole's rows, ``v̇_b = base_constant - base_from_joints v̇_j``. With ``D`` the posture's and the generators' weights
+    (diagonal) and ``R`` the tasks' weighted rows, the cost is ``½ yᵀ (D + Rᵀ R) y + ...``; scaled by ``u = √D y``
+    its Hessian is ``I + (R D^-½)ᵀ (R D^-½)``, the form :func:`active_set_qp` solves.
+
+    The task targets come as PD laws here: the soles' accelerations (``sole_gains``: their errors and velocities), the
+    trunk's angular acceleration towards ``trunk_reference`` with the rate ``trunk_rate``, the joints' towards
+    ``posture_q``, ``posture_v``. The external force acts at ``external_arm`` from the trunk frame's origin; its
+    moment about the CoM is taken out of ``momentum_target``. The joints' acceleration bounds stop each at its position
+    limit and bring it within its velocity limit over ``limit_horizon_s``.
+
+    Returns ``(tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale,
+    base_from_joints, base_constant, external)`` in ``u``: the task rows, the gradient, the right sole's and the
+    floating base's equality rows, the bounds (joint accelerations, generators >= 0), the inequality rows (joint
+    torques, each sole's least load), ``scale = √D`` (``y = u / scale``), the base's elimination, and the external
+    force's generalised force (nv,).
+    """
+    nv = mass_matrix.shape[0]
+    na = nv - 6
+    per_corner = generators.shape[1]
+    ng = 8 * per_corner
+    n = na + ng
+    total, lower_kg, upper_kg = masses[0], masses[1], masses[2]
+    # The soles' acceleration targets, and the base through the left sole: J_Lb v̇_b + J_Lj v̇_j = a_L.
+    sole_targets = sole_gains[0] * sole_errors - sole_gains[1] * sole_velocities - sole_drifts
+    inverse = _base_block_inverse(np.ascontiguousarray(sole_jacobians[0:6, 0:6]))
+    base_from_joints = inverse @ np.ascontiguousarray(sole_jacobians[0:6, 6:])
+    base_constant = inverse @ sole_targets[0:6]
+    # The external force's generalised force, through the trunk link's Jacobian at its point of action.
+    external = np.zeros(nv)
+    ax, ay, az = external_arm[0], external_arm[1], external_arm[2]
+    fx, fy, fz = external_force[0], external_force[1], external_force[2]
+    # Point velocity v + ω x r: its Jacobian's transpose times F is J_linᵀ F + J_angᵀ (r x F).
+    mx, my, mz = ay * fz - az * fy, az * fx - ax * fz, ax * fy - ay * fx
+    for column in range(nv):
+        external[column] = (trunk_jacobian[0, column] * fx + trunk_jacobian[1, column] * fy
+                            + trunk_jacobian[2, column] * fz + trunk_jacobian[3, column] * mx
+                            + trunk_jacobian[4, column] * my + trunk_jacobian[5, column] * mz)  # fmt: skip
+
+    # Task rows, weighted: R y + r0, r0 = √w (c - target). The whole CoM, m c̈ = Σ f + m g + F, and the upper CoM
+    # relative to the lower one, c̈_u - c̈_l = (m / m_l) (J_u v̇ + J̇_u v) - (Σ f + m g + F) / m_l.
+    task_count = (3 if com_weight > 0.0 else 0) + (3 if relative_weight > 0.0 else 0) + 6
+    tasks = np.zeros((task_count, n))
+    residual = np.zeros(task_count)
+    row = 0
+    if com_weight > 0.0:
+        root = np.sqrt(com_weight)
+        on_v = np.zeros((3, nv))
+        on_f = np.zeros((3, 24))
+        constant = np.zeros(3)
+        for i in range(3):
+            for k in range(8):
+                on_f[i, 3 * k + i] = 1.0 / total
+            constant[i] = gravity[i] + external_force[i] / total - com_target[i]
+        out = np.zeros((3, n))
+        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant)
+        tasks[row : row + 3] = root * out
+        residual[row : row + 3] = root * constant
+        row += 3
+    if relative_weight > 0.0:
+        root = np.sqrt(relative_weight)
+        on_v = np.zeros((3, nv))
+        on_f = np.zeros((3, 24))
+        constant = np.zeros(3)
+        for i in range(3):
+            for column in range(nv):
+                on_v[i, column] = total / lower_kg * upper_jacobian[i, column]
+            for k in range(8):
+                on_f[i, 3 * k + i] = -1.0 / lower_kg
+            constant[i] = (total * upper_drift[i] - total * gravity[i] - external_force[i]) / lower_kg - relative_target[i]
+        out = np.zeros((3, n))
+        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant)
+        tasks[row : row + 3] = root * out
+        residual[row : row + 3] = root * constant
+        row += 3
+    # The trunk's angular acceleration (world axes) and the centroidal angular momentum's rate, the moment of the
+    # contact forces about the CoM: Σ (p_k - c) x f_k (the external force's is out of the target).
+    rotation_error = trunk_rotation @ rotation_log(np.ascontiguousarray(trunk_rotation.T @ trunk_reference))
+    on_v = np.zeros((6, nv))
+    on_f = np.zeros((6, 24))
+    constant = np.zeros(6)
+    for i in range(3):
+        for column in range(nv):
+            on_v[i, column] = trunk_jacobian[3 + i, column]
+        target = trunk_gains[0] * rotation_error[i] + trunk_gains[1] * (trunk_rate[i] - trunk_angular_velocity[i])
+        constant[i] = trunk_drift[i] - target
+    for k in range(8):
+        rx, ry, rz = corner_arms_from_com[k, 0], corner_arms_from_com[k, 1], corner_arms_from_com[k, 2]
+        column = 3 * k
+        on_f[3, column + 1], on_f[3, column + 2] = -rz, ry
+        on_f[4, column], on_f[4, column + 2] = rz, -rx
+        on_f[5, column], on_f[5, column + 1] = -ry, rx
+    for i in range(3):
+        constant[3 + i] = -momentum_target[i]
+    out = np.zeros((6, n))
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant)
+    for i in range(3):
+        tasks[row + i] = np.sqrt(trunk_weights[i]) * out[i]
+        residual[row + i] = np.sqrt(trunk_weights[i]) * constant[i]
+        tasks[row + 3 + i] = np.sqrt(momentum_weights[i]) * out[3 + i]
+        residual[row + 3 + i] = np.sqrt(momentum_weights[i]) * constant[3 + i]
+    # The diagonal: the posture's pull on the joints' accelerations, the generators' towards an even share.
+    diagonal = np.empty(n)
+    gradient = tasks.T @ residual
+    for j in range(na):
+        target = posture_gains[0] * (posture_q[j] - q_joints[j]) + posture_gains[1] * (posture_v[j] - v_joints[j])
+        diagonal[j] = posture_weights[j]
+        gradient[j] -= posture_weights[j] * target
+    for i in range(ng):
+        diagonal[na + i] = generator_weight
+        gradient[na + i] -= generator_weight * generator_reference[i]
+    scale = np.sqrt(diagonal)
+    # Equality: the right sole's rows, then the floating base's six rows of M v̇ + h = G f + external.
+    on_v = np.zeros((12, nv))
+    on_f = np.zeros((12, 24))
+    constant = np.zeros(12)
+    for i in range(6):
+        for column in range(nv):
+            on_v[i, column] = sole_jacobians[6 + i, column]
+            on_v[6 + i, column] = mass_matrix[i, column]
+        for c in range(24):
+            on_f[6 + i, c] = -contact[i, c]
+        constant[i] = -sole_targets[6 + i]
+        constant[6 + i] = bias[i] - external[i]
+    equality = np.zeros((12, n))
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, equality, constant)
+    equality_target = -constant
+    # Inequality rows: the joint torques (M v̇ + h - G f - external, actuated rows), each sole's least load.
+    on_v = np.zeros((na + 2, nv))
+    on_f = np.zeros((na + 2, 24))
+    offset = np.zeros(na + 2)
+    for j in range(na):
+        for column in range(nv):
+            on_v[j, column] = mass_matrix[6 + j, column]
+        for c in range(24):
+            on_f[j, c] = -contact[6 + j, c]
+        offset[j] = bias[6 + j] - external[6 + j]
+    for sole in range(2):
+        for corner in range(4):
+            on_f[na + sole, 12 * sole + 3 * corner + 2] = 1.0
+    rows = np.zeros((na + 2, n))
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, rows, offset)
+    row_low = np.empty(na + 2)
+    row_high = np.empty(na + 2)
+    for j in range(na):
+        row_low[j] = -torque_limits[j] - offset[j]
+        row_high[j] = torque_limits[j] - offset[j]
+    for sole in range(2):
+        row_low[na + sole] = min_normal_n - offset[na + sole]
+        row_high[na + sole] = 1e20
+    # The bounds: each joint stops at its position limit, and comes back within its velocity limit, over the horizon;
+    # each generator weight is >= 0.
+    low = np.empty(n)
+    high = np.empty(n)
+    horizon = limit_horizon_s
+    for j in range(na):
+        room_low = min(lower_limits[j] - q_joints[j], 0.0)
+        room_high = max(upper_limits[j] - q_joints[j], 0.0)
+        high_j = min(2.0 * (room_high - v_joints[j] * horizon) / horizon**2, (velocity_limits[j] - v_joints[j]) / horizon)
+        low_j = max(2.0 * (room_low - v_joints[j] * horizon) / horizon**2, (-velocity_limits[j] - v_joints[j]) / horizon)
+        high_j = min(max(high_j, -max_acceleration), max_acceleration)
+        low_j = min(min(max(low_j, -max_acceleration), max_acceleration), high_j)
+        low[j], high[j] = low_j, high_j
+    for i in range(ng):
+        low[na + i], high[na + i] = 0.0, 1e20
+    # The scaling u = √D y.
+    for i in range(n):
+        inverse_scale = 1.0 / scale[i]
+        gradient[i] *= inverse_scale
+        for r in range(task_count):
+            tasks[r, i] *= inverse_scale
+        for r in range(12):
+            equality[r, i] *= inverse_scale
+        for r in range(na + 2):
+            rows[r, i] *= inverse_scale
+        if low[i] > -1e19:
+            low[i] *= scale[i]
+        if high[i] < 1e19:
+            high[i] *= scale[i]
+    return (tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale, base_from_joints,
+            base_constant, external)
+
+
+@njit
+def dynamics_solution(u, scale, base_from_joints, base_constant, generators, nv):
+    """The generalised accelerations (nv,) and the corner forces (24,) of a scaled solution ``u``."""
+    na = nv - 6
+    per_corner = generators.shape[1]
+    y = u / scale
+    accelerations = np.empty(nv)
+    accelerations[6:] = y[:na]
+    accelerations[:6] = base_constant - base_from_joints @ y[:na]
+    forces = np.zeros(24)
+    for k in range(8):
+        for g in range(per_corner):
+            weight = y[na + per_corner * k + g]
+            for axis in range(3):
+                forces[3 * k + axis] += generators[axis, g] * weight
+    return accelerations, forces
+
+
+@njit
+def dynamics_outputs(mass_matrix, bias, external, contact, solution, corner_arms, corner_positions, com):
+    """What a solution ``[v̇; f]`` commands: the joint torques (nv - 6,), the actuated rows of
+    ``M v̇ + h - G f - external``; each sole's wrench at its frame's origin (2 x 6, world axes); and the rate of the
+    centroidal momentum the contact forces give (6,: their sum, and their moment about the CoM ``com``)."""
+    nv = mass_matrix.shape[0]
+    torques = np.empty(nv - 6)
+    for j in range(nv - 6):
+        value = bias[6 + j] - external[6 + j]
+        for column in range(nv):
+            value += mass_matrix[6 + j, column] * solution[column]
+        for c in range(24):
+            value -= contact[6 + j, c] * solution[nv + c]
+        torques[j] = value
+    wrenches = np.zeros((2, 6))
+    rate = np.zeros(6)
+    for k in range(8):
+        sole = k // 4
+        fx, fy, fz = solution[nv + 3 * k], solution[nv + 3 * k + 1], solution[nv + 3 * k + 2]
+        ax, ay, az = corner_arms[k, 0], corner_arms[k, 1], corner_arms[k, 2]
+        px, py, pz = corner_positions[k, 0] - com[0], corner_positions[k, 1] - com[1], corner_positions[k, 2] - com[2]
+        wrenches[sole, 0] += fx
+        wrenches[sole, 1] += fy
+        wrenches[sole, 2] += fz
+        wrenches[sole, 3] += ay * fz - az * fy
+        wrenches[sole, 4] += az * fx - ax * fz
+        wrenches[sole, 5] += ax * fy - ay * fx
+        rate[0] += fx
+        rate[1] += fy
+        rate[2] += fz
+        rate[3] += py * fz - pz * fy
+        rate[4] += pz * fx - px * fz
+        rate[5] += px * fy - py * fx
+    return torques, wrenches, rate
