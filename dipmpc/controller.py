@@ -1,10 +1,22 @@
-"""The robot-loop balance controller: mapping → MPC → whole-body IK → joint impedance (DESIGN §4).
+"""The robot-loop balance controller: state → pendulum → plan → whole-body layer → command.
 
 Each :meth:`BalanceController.step` maps the measured state onto the pendulum, re-plans with the MPC every few
-ticks, turns the plan's reference for the next tick into sub-CoM targets, realises them with one whole-body IK
-step, and returns joint position/velocity references with feed-forward torques for the robot's joint impedance
-``τ = τ_ff + kp (q_ref - q) + kd (v_ref - q̇)``. It never returns NaN and never raises on a bad numeric state:
-it holds its last safe command and says so in the status.
+ticks, turns the plan's reference for the next tick into sub-CoM targets and realises them on the robot, in one of
+two actuation modes:
+
+- ``"torque"`` (robots whose joints take torques): the whole-body inverse-dynamics QP
+  (:class:`~dipmpc.wholebody.InverseDynamics`) computes the joint torques that give the sub-CoMs the plan's
+  accelerations within friction, each sole's centre of pressure and the torque limits; the robot gets those torques
+  with a light joint damping about the velocity they lead to. An observer of the external force
+  (:class:`~dipmpc.wholebody.ExternalWrenchObserver`) tells the MPC and the QP of a push as it acts;
+- ``"position"``: one whole-body IK step (:class:`~dipmpc.wholebody.WholeBodyIK`) moves a reference configuration
+  along the plan, and the robot's joint impedance ``τ = τ_ff + kp (q_ref - q) + kd (v_ref - q̇)`` follows it, with
+  the feed-forward torques of the planned motion.
+
+The strategies: ``ankle``, ``hip`` and ``full`` are the MPC's (docs/mpc.md); ``com`` is the torque QP with the MPC off,
+holding the standing CoM with the trunk upright, as a stock task-space inverse-dynamics controller would; ``pd``
+holds the standing posture with the joint impedance alone. A tick never returns NaN and never raises on a bad
+numeric state: it holds a safe command and says so in the status.
 """
 
 from __future__ import annotations
@@ -18,15 +30,28 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .humanoid import Humanoid
-from .wholebody import WholeBodyIK
 from .jit import njit
 from .mapping import PendulumState, planar_sub_coms
-from .mpc import PLANES, BalanceMPC, Plan, PlanStatus
+from .mpc import PLANES, BalanceMPC, ObservedPush, Plan, PlanStatus
+from .wholebody import (
+    DynamicsStatus,
+    DynamicsTargets,
+    ExternalWrenchObserver,
+    InverseDynamics,
+    SoleContacts,
+    WholeBodyIK,
+)
 
-STRATEGIES = ("pd", "ankle", "hip", "full")
+STRATEGIES = ("pd", "com", "ankle", "hip", "full")
+# The strategies the MPC plans for; ``com`` and ``pd`` have no plan.
+MPC_STRATEGIES = ("ankle", "hip", "full")
+ACTUATIONS = ("torque", "position")
 # Default joint impedance: stiffness of 10 N m/rad per N m of effort limit, damping 0.05 s of that.
 DEFAULT_STIFFNESS_PER_EFFORT = 10.0
 DEFAULT_DAMPING_TIME_S = 0.05
+# Torque mode's joint damping about the velocity the torques lead to, per N m of effort limit (N m s/rad): light,
+# against the rotor inertias and joint friction the model does not know.
+DEFAULT_TORQUE_DAMPING_PER_EFFORT = 0.01
 # Beyond these the robot is considered fallen: the controller stops balancing and holds still.
 FALL_LEAN_RAD = 0.6
 
@@ -40,12 +65,14 @@ class ControllerMode:
 
 @dataclass(frozen=True)
 class ControllerStatus:
-    """What a tick did: ``mode`` (see :class:`ControllerMode`), the MPC's and the IK's statuses, and why."""
+    """What a tick did: ``mode`` (see :class:`ControllerMode`), the MPC's and the whole-body layer's statuses (the IK's
+    in position mode, the inverse dynamics' in torque mode), and why."""
 
     mode: str
     mpc: str | None = None
     ik: str | None = None
     message: str = ""
+    dynamics: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -54,17 +81,25 @@ class ControllerStatus:
 
 @dataclass(frozen=True)
 class Command:
-    """References for the joint impedance, per actuated joint in Pinocchio's order.
+    """What the robot's joints get, per actuated joint in Pinocchio's order.
+
+    The joint controller applies ``τ = tau_ff + kp (q_ref - q) + kd (v_ref - q̇)`` with the controller's gains
+    (:attr:`BalanceController.stiffness_nm_rad`, :attr:`BalanceController.damping_nms_rad`): in position mode a stiff
+    impedance about the IK's reference, in torque mode no stiffness and a light damping about the velocity the QP's
+    torques lead to, so that ``tau_ff`` is the command.
 
     Attributes:
         q_ref: Joint positions (nv - 6; rad or m).
         v_ref: Joint velocities (nv - 6; rad/s or m/s).
-        tau_ff: Feed-forward torques, gravity and contact (nv - 6; N m or N).
+        tau_ff: Feed-forward torques (nv - 6; N m or N): gravity and contact in position mode, the whole command in
+            torque mode.
         status: What this tick did.
         pendulum: The measured pendulum state (``None`` if it could not be computed); see the property.
-        plan: The current MPC plan (``None`` for ``pd`` or before the first plan).
+        plan: The current MPC plan (``None`` for ``pd``, ``com`` or before the first plan).
         configuration_ref: The whole reference configuration (nq) the IK reached, base included.
         compute_time_s: Wall time of the tick.
+        external_force_n: The external force on the body the observer estimates (3, N, world axes; zero when none is
+            seen or in position mode), and ``external_height_m`` the height of its line of action above the CoM.
     """
 
     q_ref: np.ndarray
@@ -76,6 +111,8 @@ class Command:
     plan: Plan | None = None
     configuration_ref: np.ndarray | None = None
     compute_time_s: float = 0.0
+    external_force_n: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    external_height_m: float = 0.0
 
     @property
     def pendulum(self) -> PendulumState | None:
@@ -93,10 +130,15 @@ class Command:
 
 
 @functools.cache
-def _balancing_status(plan_status: str, ik_status) -> ControllerStatus:
-    """The status of a tick that balanced (one object per pair of statuses: a tick need not build it)."""
-    message = "" if plan_status == PlanStatus.OPTIMAL else f"MPC: {plan_status}"
-    return ControllerStatus(ControllerMode.BALANCING, plan_status, str(ik_status.value), message)
+def _balancing_status(plan_status: str | None, ik_status, dynamics_status=None) -> ControllerStatus:
+    """The status of a tick that balanced (one object per set of statuses: a tick need not build it)."""
+    message = "" if plan_status in (None, PlanStatus.OPTIMAL) else f"MPC: {plan_status}"
+    if dynamics_status is DynamicsStatus.RELAXED:
+        message = (message + "; " if message else "") + "inverse dynamics: joint limits relaxed"
+    return ControllerStatus(
+        ControllerMode.BALANCING, plan_status, None if ik_status is None else str(ik_status.value), message,
+        None if dynamics_status is None else str(dynamics_status.value),
+    )  # fmt: skip
 
 
 def _finite(*vectors: np.ndarray) -> bool:
@@ -116,24 +158,39 @@ class _Hold:
     configuration: np.ndarray = field(default=None)
 
 
+def default_actuation(robot: Humanoid) -> str:
+    """``"torque"`` for a robot whose every joint has a torque limit in its URDF (its joints take torques, as TALOS's
+    and G1's do in MuJoCo), else ``"position"``."""
+    effort = robot.model.effortLimit[6:]
+    return "torque" if bool(np.all(np.isfinite(effort) & (effort > 0.0))) else "position"
+
+
 class BalanceController:
     """Balance a humanoid with the reconfigurable-pendulum MPC.
 
     Args:
         robot: The humanoid.
-        strategy: ``"full"`` (leans and mass shifts), ``"hip"`` (leans), ``"ankle"`` (one lean), or ``"pd"``
-            (the naive baseline: the same joint impedance holding the standing posture, no balance control).
+        strategy: ``"full"`` (leans and mass shifts), ``"hip"`` (leans), ``"ankle"`` (one lean), ``"com"`` (torque
+            mode only: the whole-body QP holding the standing CoM, no MPC), or ``"pd"`` (the naive baseline: the
+            joint impedance holding the standing posture, no balance control).
         arms_tied: Lock the arm joints to the trunk (the paper's second condition).
         tick_s: Control period (s).
         mpc_every: Re-plan every this many ticks (the MPC's 10 ms at a 1 kHz tick by default).
-        stiffness_nm_rad, damping_nms_rad: Joint impedance gains (nv - 6); by default proportional to each
-            joint's effort limit. The robot's joint controller (or :meth:`dipmpc.sim.Simulation.set_joint_gains`)
-            applies them.
+        actuation: ``"torque"`` (the whole-body inverse dynamics) or ``"position"`` (IK and joint impedance); by
+            default :func:`default_actuation`. ``pd`` is the same joint impedance in both.
+        stiffness_nm_rad, damping_nms_rad: Joint gains (nv - 6) the robot's joint controller (or
+            :meth:`dipmpc.sim.Simulation.set_joint_gains`) applies: by default proportional to each joint's effort
+            limit, stiff in position mode and for ``pd``, a light damping alone in torque mode.
         mpc_options: Passed to :meth:`BalanceMPC.for_robot` (``horizon_s``, ``dt_s``, ``weights``, ...).
         ik_options: Passed to :class:`WholeBodyIK`.
-        foot_hold_share: A foot carrying less than this share of the weight (0 to 0.5) gives its leg over, in
-            proportion, from balancing the body to holding the foot in place (:meth:`WholeBodyIK.foot_hold`); 0
-            turns that off.
+        dynamics_options: Passed to :class:`~dipmpc.wholebody.InverseDynamics` (``weights``, gains, ...).
+        friction_coefficient: The controller's own friction coefficient μ (the ground's is never known): the torque QP
+            keeps every sole corner's force inside its friction pyramid, and the MPC its ground reaction within it.
+        foot_hold_share: Position mode: a foot carrying less than this share of the weight (0 to 0.5) gives its leg
+            over, in proportion, from balancing the body to holding the foot in place
+            (:meth:`WholeBodyIK.foot_hold`); 0 turns that off.
+        observer_options: Torque mode: passed to :class:`~dipmpc.wholebody.ExternalWrenchObserver`
+            (``bandwidth_hz``, ``threshold_n``).
     """
 
     def __init__(
@@ -143,14 +200,23 @@ class BalanceController:
         arms_tied: bool = False,
         tick_s: float = 1e-3,
         mpc_every: int = 10,
+        actuation: str | None = None,
         stiffness_nm_rad: np.ndarray | None = None,
         damping_nms_rad: np.ndarray | None = None,
         mpc_options: dict | None = None,
         ik_options: dict | None = None,
+        dynamics_options: dict | None = None,
+        friction_coefficient: float = 0.7,
         foot_hold_share: float = 0.5,
+        observer_options: dict | None = None,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
+        actuation = default_actuation(robot) if actuation is None else actuation
+        if actuation not in ACTUATIONS:
+            raise ValueError(f"unknown actuation {actuation!r}: use one of {', '.join(ACTUATIONS)}")
+        if strategy == "com" and actuation != "torque":
+            raise ValueError("strategy 'com' is the torque-level whole-body QP: use it with actuation='torque'")
         if not (math.isfinite(tick_s) and tick_s > 0):
             raise ValueError(f"tick_s must be a positive duration in seconds, got {tick_s!r}")
         if not (math.isfinite(foot_hold_share) and 0.0 <= foot_hold_share <= 0.5):
@@ -162,24 +228,45 @@ class BalanceController:
         self.arms_tied = bool(arms_tied)
         self.tick_s = float(tick_s)
         self.mpc_every = int(mpc_every)
+        self.actuation = actuation
         self.foot_hold_share = float(foot_hold_share)
         model = robot.model
         effort = model.effortLimit[6:]
-        self.stiffness_nm_rad = (
-            DEFAULT_STIFFNESS_PER_EFFORT * effort if stiffness_nm_rad is None else np.asarray(stiffness_nm_rad, float)
-        )
-        self.damping_nms_rad = (
-            DEFAULT_DAMPING_TIME_S * self.stiffness_nm_rad if damping_nms_rad is None
-            else np.asarray(damping_nms_rad, float)
-        )  # fmt: skip
+        torque_mode = self.torque_mode = actuation == "torque" and strategy != "pd"
+        if stiffness_nm_rad is None:
+            stiffness_nm_rad = np.zeros(model.nv - 6) if torque_mode else DEFAULT_STIFFNESS_PER_EFFORT * effort
+        self.stiffness_nm_rad = np.asarray(stiffness_nm_rad, dtype=float)
+        if damping_nms_rad is None:
+            damping_nms_rad = (DEFAULT_TORQUE_DAMPING_PER_EFFORT * effort if torque_mode
+                               else DEFAULT_DAMPING_TIME_S * DEFAULT_STIFFNESS_PER_EFFORT * effort)  # fmt: skip
+        self.damping_nms_rad = np.asarray(damping_nms_rad, dtype=float)
         for name, gains in (("stiffness_nm_rad", self.stiffness_nm_rad), ("damping_nms_rad", self.damping_nms_rad)):
             if gains.shape != (model.nv - 6,):
                 raise ValueError(f"{name} must have shape ({model.nv - 6},) for {robot.name}, got {gains.shape}")
         self.ik = WholeBodyIK(robot, arms_tied=self.arms_tied, dt_s=self.tick_s, **(ik_options or {}))
-        mpc_options = {"cop_margin_m": self.cop_margin_fraction * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0]),
-                       **(mpc_options or {})}  # fmt: skip
-        self.mpc = None if strategy == "pd" else BalanceMPC.for_robot(robot, strategy, **mpc_options)
+        self.contacts = SoleContacts.for_robot(robot, friction_coefficient, cop_margin_m=self.sole_cop_margin_m)
+        if torque_mode:
+            # The torque QP holds the soles' CoPs inside their rectangles itself: the plan keeps a smaller margin.
+            # The plan's ground reaction keeps within the friction the QP's pyramids allow along each axis.
+            defaults = {"cop_margin_m": self.torque_cop_margin_m,
+                        "friction_coefficient": self.contacts.axis_friction_coefficient}
+        else:
+            defaults = {"cop_margin_m": self.cop_margin_fraction * (robot.config.sole_x_m[1] - robot.config.sole_x_m[0])}
+        mpc_options = {**defaults, **(mpc_options or {})}
+        self.mpc = BalanceMPC.for_robot(robot, strategy, **mpc_options) if strategy in MPC_STRATEGIES else None
         self._standing_tau = self.ik.feedforward(robot.q_standing).tau_Nm.copy()
+        self.dynamics = self.observer = None
+        if torque_mode:
+            self.dynamics = InverseDynamics(robot, self.contacts, arms_tied=self.arms_tied, tick_s=self.tick_s,
+                                            **(dynamics_options or {}))  # fmt: skip
+            self.observer = ExternalWrenchObserver(robot.total_mass_kg, self.tick_s, **(observer_options or {}))
+            standing = robot.pendulum_state(robot.q_standing)
+            self._standing_com = standing.com_m.copy()
+            self._standing_upper_leans = (standing.sagittal.theta2_rad, standing.frontal.theta2_rad)
+            self._rod_inertias = tuple(
+                (robot.pendulum_parameters[plane].inertia1_kgm2, robot.pendulum_parameters[plane].inertia2_kgm2)
+                for plane in PLANES
+            )  # fmt: skip
         # The times after a plan (s) of the ticks until the next one, for its sub-CoM targets: the references hold
         # the first interval's accelerations up to its end.
         if self.mpc is not None:
@@ -200,6 +287,9 @@ class BalanceController:
         self._fallen = False
         self._hold = _Hold(robot.q_standing[7:].copy(), np.zeros(robot.model.nv - 6), self._standing_tau.copy(),
                            robot.q_standing.copy())  # fmt: skip
+        if self.dynamics is not None:
+            self.dynamics.reset(robot.q_standing)
+            self.observer.reset()
 
     def step(self, q: np.ndarray, v: np.ndarray) -> Command:
         """One control tick from the measured configuration ``q`` (nq) and velocity ``v`` (nv)."""
@@ -217,9 +307,11 @@ class BalanceController:
                            ControllerStatus(ControllerMode.STANDING), configuration_ref=self._hold.configuration,
                            compute_time_s=time.perf_counter() - start)  # fmt: skip
         try:
+            if self.torque_mode:
+                return self._balance_torque(q, v, start)
             return self._balance(q, v, start)
         except (ValueError, np.linalg.LinAlgError, FloatingPointError) as error:
-            return self._holding(f"the tick failed: {error}", start)
+            return self._holding(f"the tick failed: {error}", start, q=q, v=v)
 
     def _balance(self, q: np.ndarray, v: np.ndarray, start: float) -> Command:
         robot = self.robot
@@ -274,6 +366,150 @@ class BalanceController:
             plan, self._hold.configuration, time.perf_counter() - start,
         )  # fmt: skip
 
+    def _balance_torque(self, q: np.ndarray, v: np.ndarray, start: float) -> Command:
+        """One torque-mode tick: the state in one pass, the pendulum and its plan, the whole-body QP, the command."""
+        robot, observer = self.robot, self.observer
+        state = self.dynamics.update(q, v)
+        pushing = observer.update(state)
+        # Rod 1 points from the ankle point to the lower CoM (see dipmpc.mapping).
+        rod = state.lower_com - state.ankle_point
+        leans = math.atan2(rod[0], rod[2]), math.atan2(rod[1], rod[2])
+        pendulum = functools.partial(robot.pendulum_state, q.copy(), v.copy())
+        if self._fallen or abs(leans[0]) > FALL_LEAN_RAD or abs(leans[1]) > FALL_LEAN_RAD:
+            self._fallen = True
+            return self._holding("the robot leans beyond recovery", start, ControllerMode.FALLEN, pendulum, q, v)
+        configuration_ref = None
+        if self.mpc is None:
+            targets = self._com_targets(state)
+            plan_status = None
+        else:
+            if self._plan is None or self._ticks_since_plan >= self.mpc_every:
+                pendulum = robot.pendulum_state(q, v)
+                self._plan = self.mpc.solve(pendulum, self._observed_pushes(state, pendulum) if pushing else None)
+                self._planned = self._planned_sub_coms(self._plan, pendulum)
+                self._planned_trunk = self._planned_trunk_targets(self._plan)
+                self._ticks_since_plan = 0
+            targets, configuration_ref = self._plan_targets(state, pushing)
+            plan_status = self._plan.status
+        result = self.dynamics.solve(targets)
+        if result.status is DynamicsStatus.FAILED:
+            observer.lost_track()
+            return self._holding("the inverse dynamics found no solution", start, state=pendulum, q=q, v=v)
+        observer.commanded(result.contact_momentum_rate)
+        tau = result.tau_Nm
+        # The damping acts about the velocity the torques lead to over the tick.
+        joint_v_ref = v[6:] + self.tick_s * result.accelerations[6:]
+        joint_q_ref = robot.q_standing[7:] if configuration_ref is None else configuration_ref[7:]
+        if not _finite(tau, joint_v_ref, joint_q_ref):
+            observer.lost_track()
+            return self._holding("the joint torques are not finite", start, state=pendulum, q=q, v=v)
+        self._hold = _Hold(joint_q_ref.copy(), joint_v_ref, tau, None if configuration_ref is None
+                           else configuration_ref.copy())  # fmt: skip
+        return Command(
+            self._hold.q_ref, joint_v_ref, tau, _balancing_status(plan_status, None, result.status), pendulum,
+            self._plan, self._hold.configuration, time.perf_counter() - start,
+            observer.force_n.copy() if pushing else np.zeros(3), observer.push_height_above_com_m(),
+        )  # fmt: skip
+
+    def _com_targets(self, state) -> DynamicsTargets:
+        """``com``: the whole CoM pulled onto the standing one, the trunk upright, the standing posture."""
+        stiffness, damping = self.com_gains
+        acceleration = stiffness * (self._standing_com - state.com) - damping * state.com_velocity
+        return DynamicsTargets(com_acceleration=acceleration, **self._external(state))
+
+    def _external(self, state) -> dict:
+        """The observed push for the QP's dynamics, as keyword arguments of :class:`DynamicsTargets`."""
+        if not self.observer.pushing:
+            return {}
+        force = self.observer.force_n.copy()
+        force[2] = 0.0
+        return {"external_force_n": force, "external_point_m": self.observer.push_point_m(state)}
+
+    def _observed_pushes(self, state, pendulum: PendulumState) -> dict[str, ObservedPush]:
+        """The push the observer sees, per plane, for the MPC: its force along the plane and its height above the
+        plane's ankle point."""
+        height_m = state.com[2] + self.observer.push_height_above_com_m()
+        force = self.observer.force_n
+        ahead_s = 0.0 if self.push_duration_s is None else max(0.0, self.push_duration_s - self.observer.push_age_s)
+        return {
+            plane: ObservedPush(float(force[axis]), float(height_m - pendulum.plane(plane).ankle_vertical_m), ahead_s)
+            for axis, plane in enumerate(PLANES)
+        }  # fmt: skip
+
+    def _plan_targets(self, state, pushing: bool) -> tuple[DynamicsTargets, np.ndarray | None]:
+        """The QP's targets at this tick, and the IK's reference configuration (the posture task's).
+
+        The whole CoM is pulled onto the standing one as in ``com``: the QP makes the most of the contacts each tick
+        to stop it. The pendulum's shape, the upper CoM relative to the lower one (its hip and its masses), follows
+        the plan: the plan's relative acceleration with a pull onto its relative position and velocity. That is what
+        the plan knows and a tick does not: how far to fold the hip and move the masses, and when to bring them back.
+        The trunk turns with the plan's upper rod, and the posture follows the IK's reference motion.
+        """
+        now = self._ticks_since_plan
+        self._ticks_since_plan += 1
+        plan = self._plan
+        positions, _, step_rates, accelerations = self._planned
+        planned, rate, acceleration = positions[now], step_rates[now], accelerations[now]
+        measured = np.array([state.lower_com, state.upper_com])
+        measured_rate = np.array([state.lower_com_velocity, state.upper_com_velocity])
+        stiffness, damping = self.plan_gains
+        relative = (acceleration[1] - acceleration[0] + stiffness * (planned[1] - planned[0] - measured[1] + measured[0])
+                    + damping * (rate[1] - rate[0] - measured_rate[1] + measured_rate[0]))  # fmt: skip
+        com_stiffness, com_damping = self.com_gains
+        com = com_stiffness * (self._standing_com - state.com) - com_damping * state.com_velocity
+        # The reference motion: the IK moves the reference configuration with the plan (as in position mode).
+        velocities = step_rates[now] + self.tracking_gain_1_s * (planned - measured)
+        reference = self.ik.solve(self._configuration_ref, None, None, velocities[0], velocities[1])
+        self._configuration_ref = reference.q_ref
+        trunk_rotations, trunk_rates = self._planned_trunk
+        momentum = None
+        if self.dynamics.weights.momentum > 0.0:
+            momentum = self._plan_momentum_rate(state, com, relative, plan)
+        targets = DynamicsTargets(
+            com_acceleration=com, relative_acceleration=relative, trunk_rotation=trunk_rotations[now],
+            trunk_angular_velocity=trunk_rates[now], momentum_rate=momentum, posture_q=reference.q_ref[7:],
+            posture_v=reference.v_ref[6:], **self._external(state),
+        )  # fmt: skip
+        return targets, reference.q_ref
+
+    def _planned_trunk_targets(self, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
+        """The trunk's target orientations (T x 3 x 3) and angular velocities (T x 3, world axes) at the ticks until
+        the next plan: the trunk leans as the plan's upper rod, sagittal leans turning it about y, frontal ones about
+        -x, from its standing orientation."""
+        times = self._plan_times_s
+        leans, rates = [], []
+        for plane, standing in zip(PLANES, self._standing_upper_leans):
+            planar = plan.planes[plane]
+            (q0, dq0), a0 = planar.reference(0.0), planar.first_acceleration
+            leans.append(q0[1] - standing + dq0[1] * times + 0.5 * a0[1] * times**2)
+            rates.append(dq0[1] + a0[1] * times)
+        pitch, roll = leans[0], -leans[1]
+        cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+        # R_y(pitch) R_x(roll), row by row.
+        turn = np.empty((times.size, 3, 3))
+        turn[:, 0, 0], turn[:, 0, 1], turn[:, 0, 2] = cp, sp * sr, sp * cr
+        turn[:, 1, 0], turn[:, 1, 1], turn[:, 1, 2] = 0.0, cr, -sr
+        turn[:, 2, 0], turn[:, 2, 1], turn[:, 2, 2] = -sp, cp * sr, cp * cr
+        rotations = turn @ self.dynamics.trunk_rotation_reference
+        angular = np.zeros((times.size, 3))
+        angular[:, 0], angular[:, 1] = -rates[1], rates[0]
+        return rotations, angular
+
+    def _plan_momentum_rate(self, state, com: np.ndarray, relative: np.ndarray, plan: Plan) -> np.ndarray:
+        """The centroidal angular momentum's rate the targets imply (3, N m): the two masses' moments about the CoM at
+        the sub-CoM accelerations asked for, and the rods' own rotational inertias turning as the plan turns them."""
+        robot = self.robot
+        total = robot.total_mass_kg
+        lower = com - robot.upper_mass_kg / total * relative
+        upper = com + robot.lower_mass_kg / total * relative
+        rate = (robot.lower_mass_kg * np.cross(state.lower_com - state.com, lower)
+                + robot.upper_mass_kg * np.cross(state.upper_com - state.com, upper))  # fmt: skip
+        for axis, sign, plane, (inertia1, inertia2) in ((1, 1.0, "sagittal", self._rod_inertias[0]),
+                                                        (0, -1.0, "frontal", self._rod_inertias[1])):  # fmt: skip
+            accelerations = plan.planes[plane].first_acceleration
+            rate[axis] += sign * (inertia1 * accelerations[0] + inertia2 * accelerations[1])
+        return rate
+
     @staticmethod
     def _non_finite_part(result, tau: np.ndarray) -> str:
         if not _finite(result.q_ref, result.v_ref):
@@ -285,12 +521,24 @@ class BalanceController:
     # The MPC keeps the CoP this fraction of the sole's length away from the support's edges: a real foot
     # with its CoP at the very edge starts to roll, and its contact chatters.
     cop_margin_fraction = 0.1
+    # In torque mode the QP holds each sole's CoP this far (m) inside its rectangle, where the foot does not start to
+    # roll, and the plan keeps a little more for its model's errors. Wider margins cost more recovery than the
+    # rolling they prevent (measured in push recovery on TALOS and G1).
+    sole_cop_margin_m = 0.005
+    torque_cop_margin_m = 0.01
 
     # Bandwidth (1/s) of the servo that pulls the reference's sub-CoMs onto the plan.
     tracking_gain_1_s = 20.0
     # Gains (1/s², 1/s) of the acceleration-level pull of the measured sub-CoMs onto the plan: soft enough to
     # leave the ground contact's own vertical mode (about 20 Hz for TALOS) alone.
     com_servo_gains = (30.0, 10.0)
+    # Torque mode: the gains (1/s², 1/s) of the sub-CoMs' pull onto the plan, and of the CoM's onto the standing one
+    # (``com``), critically damped.
+    plan_gains = (100.0, 20.0)
+    com_gains = (30.0, 2.0 * math.sqrt(30.0))
+    # Torque mode: how long (s) a push the observer sees is expected to last from its start, for the MPC; ``None``:
+    # every push is expected to stop now (the plan is redone each period from the push then observed).
+    push_duration_s: float | None = 0.1
 
     def _hold_unloaded_feet(self, q, v, joint_q_ref, joint_v_ref, left_share: float) -> None:
         """Blend the references of a lightly loaded leg towards those that keep its foot at its anchor.
@@ -337,11 +585,21 @@ class BalanceController:
             np.array([s.ankle_vertical_m for s in states]), self.tick_s,
         )  # fmt: skip
 
-    def _holding(self, message, start, mode=ControllerMode.HOLDING, state=None) -> Command:
-        """The last safe command, with zero velocity references."""
+    def _holding(self, message, start, mode=ControllerMode.HOLDING, state=None, q=None, v=None) -> Command:
+        """A safe command: in position mode the last safe references at rest; in torque mode, with a finite
+        measured ``q, v``, gravity compensation plus a damped pull onto the last safe posture (the last safe torques
+        at rest otherwise)."""
         hold = self._hold
+        tau = hold.tau_ff
+        if self.torque_mode and q is not None and _finite(q, v):
+            effort = self.robot.model.effortLimit[6:]
+            stiffness = DEFAULT_STIFFNESS_PER_EFFORT * effort
+            damping = DEFAULT_DAMPING_TIME_S * stiffness
+            held = self.ik.feedforward(q).tau_Nm + stiffness * (hold.q_ref - q[7:]) - damping * v[6:]
+            if _finite(held):
+                tau = held
         return Command(
-            hold.q_ref, np.zeros_like(hold.v_ref), hold.tau_ff, ControllerStatus(mode, message=message), state,
+            hold.q_ref, np.zeros_like(hold.v_ref), tau, ControllerStatus(mode, message=message), state,
             self._plan, hold.configuration, time.perf_counter() - start,
         )  # fmt: skip
 

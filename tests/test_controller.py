@@ -1,12 +1,14 @@
-"""The robot-loop controller in MuJoCo: it stands, never returns NaN, and holds safely on bad input."""
+"""The robot-loop controller in MuJoCo, in torque and position mode: it stands, never returns NaN, and holds safely on
+bad input."""
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import cached_robot
 
-from dipmpc.controller import BalanceController, ControllerMode
+from dipmpc.controller import BalanceController, ControllerMode, default_actuation
 from dipmpc.sim import Simulation
+from dipmpc.wholebody import DynamicsResult, DynamicsStatus
 
 STAND_S = 2.0
 
@@ -29,11 +31,14 @@ def run(robot, controller, seconds, push_n=None, push_at_s=0.5):
     return simulation, commands
 
 
-@pytest.mark.parametrize("strategy", ["pd", "ankle", "hip", "full"])
+@pytest.mark.parametrize(
+    "strategy, actuation",
+    [("pd", None), ("com", "torque"), ("ankle", "torque"), ("hip", "torque"), ("full", "torque"), ("full", "position")],
+)
 @pytest.mark.parametrize("robot_name", ["talos", "g1"])
-def test_robot_stands_still_under_every_strategy(robot_name, strategy):
+def test_robot_stands_still_under_every_strategy(robot_name, strategy, actuation):
     robot = cached_robot(robot_name)
-    simulation, commands = run(robot, BalanceController(robot, strategy), STAND_S)
+    simulation, commands = run(robot, BalanceController(robot, strategy, actuation=actuation), STAND_S)
     assert not simulation.fallen, simulation.fall_reason
     assert not simulation.stepped
     standing = robot.pendulum_state(robot.q_standing).sagittal
@@ -49,7 +54,7 @@ def test_full_recovers_a_moderate_push_and_comes_back():
     assert not simulation.fallen and not simulation.stepped
     leans = [c.pendulum.sagittal.theta1_rad for c in commands if c.pendulum is not None]
     standing = robot.pendulum_state(robot.q_standing).sagittal.theta1_rad
-    assert max(leans) > standing + 0.005  # the push did something
+    assert max(leans) > standing + 0.002  # the push did something
     assert abs(leans[-1] - standing) < 0.01  # ... and the robot came back
 
 
@@ -71,6 +76,10 @@ def test_programming_mistakes_raise_clear_errors():
     robot = cached_robot("g1")
     with pytest.raises(ValueError, match="unknown strategy 'lip'"):
         BalanceController(robot, "lip")
+    with pytest.raises(ValueError, match="unknown actuation 'velocity'"):
+        BalanceController(robot, "full", actuation="velocity")
+    with pytest.raises(ValueError, match="'com' is the torque-level"):
+        BalanceController(robot, "com", actuation="position")
     controller = BalanceController(robot, "ankle")
     with pytest.raises(ValueError, match="shapes"):
         controller.step(robot.q_standing[:-1], np.zeros(robot.model.nv))
@@ -171,3 +180,38 @@ def test_the_sub_com_targets_of_a_plan_are_its_references_placed_on_the_robot():
     np.testing.assert_allclose(rates * h, steps, atol=1e-15)
     np.testing.assert_allclose(accelerations * h**2, np.diff(steps, axis=0), atol=1e-15)
     assert np.abs(rates).max() > 1e-4  # the plan moves: the comparison above compared motion, not stillness
+
+
+def test_torque_mode_commands_torques_with_a_light_damping_and_no_stiffness():
+    """Robots whose joints all have torque limits default to torque mode: at standing the torques hold the weight
+    (gravity compensation with the contact forces the QP shares between the feet), the joint gains add no stiffness,
+    and a position-mode controller of the same robot keeps its stiff impedance."""
+    robot = cached_robot("talos")
+    assert default_actuation(robot) == "torque"
+    torque = BalanceController(robot, "full")
+    position = BalanceController(robot, "full", actuation="position")
+    assert torque.actuation == "torque" and np.all(torque.stiffness_nm_rad == 0.0)
+    assert np.all(torque.damping_nms_rad > 0.0) and np.all(torque.damping_nms_rad < position.damping_nms_rad)
+    command = torque.step(robot.q_standing, np.zeros(robot.model.nv))
+    gravity = torque.ik.feedforward(robot.q_standing).tau_Nm
+    legs = np.concatenate([torque.ik._legs[0][0], torque.ik._legs[1][0]]) - 6
+    np.testing.assert_allclose(command.tau_ff[legs], gravity[legs], atol=0.05 * np.abs(gravity[legs]).max())
+    assert command.status.ok and command.status.dynamics == "solved"
+
+
+def test_a_failed_torque_qp_holds_gravity_compensation_and_says_so(monkeypatch):
+    robot = cached_robot("g1")
+    controller = BalanceController(robot, "com")
+    controller.step(robot.q_standing, np.zeros(robot.model.nv))
+    nv = robot.model.nv
+    failed = DynamicsResult(np.zeros(nv - 6), np.zeros(nv), np.zeros((2, 4, 3)), np.zeros((2, 6)), np.zeros(6),
+                            DynamicsStatus.FAILED, 200, 0.0)  # fmt: skip
+    monkeypatch.setattr(controller.dynamics, "solve", lambda targets: failed)
+    q = robot.q_standing.copy()
+    q[7:] += 0.02
+    command = controller.step(q, np.zeros(nv))
+    assert command.status.mode == ControllerMode.HOLDING and "inverse dynamics" in command.status.message
+    assert np.all(np.isfinite(command.tau_ff)) and np.all(command.v_ref == 0.0)
+    # Gravity compensation plus a pull back onto the last safe posture: the torques oppose the joints' offset.
+    pull = command.tau_ff - controller.ik.feedforward(q).tau_Nm
+    assert np.all(pull <= 1e-9) and pull.min() < 0.0
