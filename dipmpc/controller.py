@@ -243,7 +243,10 @@ class BalanceController:
         for name, gains in (("stiffness_nm_rad", self.stiffness_nm_rad), ("damping_nms_rad", self.damping_nms_rad)):
             if gains.shape != (model.nv - 6,):
                 raise ValueError(f"{name} must have shape ({model.nv - 6},) for {robot.name}, got {gains.shape}")
-        self.ik = WholeBodyIK(robot, arms_tied=self.arms_tied, dt_s=self.tick_s, **(ik_options or {}))
+        # In torque mode the IK only gives the posture task its reference motion: it steps once per plan, over the
+        # plan's period, and the posture's target moves along that step tick by tick.
+        reference_step_s = self.tick_s * (self.mpc_every if torque_mode else 1)
+        self.ik = WholeBodyIK(robot, arms_tied=self.arms_tied, dt_s=reference_step_s, **(ik_options or {}))
         self.contacts = SoleContacts.for_robot(robot, friction_coefficient, cop_margin_m=self.sole_cop_margin_m)
         if torque_mode:
             # The torque QP holds the soles' CoPs inside their rectangles itself: the plan keeps a smaller margin.
@@ -457,20 +460,25 @@ class BalanceController:
                     + damping * (rate[1] - rate[0] - measured_rate[1] + measured_rate[0]))  # fmt: skip
         com_stiffness, com_damping = self.com_gains
         com = com_stiffness * (self._standing_com - state.com) - com_damping * state.com_velocity
-        # The reference motion: the IK moves the reference configuration with the plan (as in position mode).
-        velocities = step_rates[now] + self.tracking_gain_1_s * (planned - measured)
-        reference = self.ik.solve(self._configuration_ref, None, None, velocities[0], velocities[1])
-        self._configuration_ref = reference.q_ref
+        if now == 0:
+            # The reference motion: the IK moves the reference configuration with the plan (as in position mode),
+            # one step over the plan's period.
+            velocities = step_rates[0] + self.tracking_gain_1_s * (planned - measured)
+            start = self._configuration_ref
+            reference = self.ik.solve(start, None, None, velocities[0], velocities[1])
+            self._reference_motion = (start[7:].copy(), reference.v_ref[6:].copy())
+            self._configuration_ref = reference.q_ref
+        joint_start, joint_rates = self._reference_motion
         trunk_rotations, trunk_rates = self._planned_trunk
         momentum = None
         if self.dynamics.weights.momentum > 0.0:
             momentum = self._plan_momentum_rate(state, com, relative, plan)
         targets = DynamicsTargets(
             com_acceleration=com, relative_acceleration=relative, trunk_rotation=trunk_rotations[now],
-            trunk_angular_velocity=trunk_rates[now], momentum_rate=momentum, posture_q=reference.q_ref[7:],
-            posture_v=reference.v_ref[6:], **self._external(state),
+            trunk_angular_velocity=trunk_rates[now], momentum_rate=momentum,
+            posture_q=joint_start + (now * self.tick_s) * joint_rates, posture_v=joint_rates, **self._external(state),
         )  # fmt: skip
-        return targets, reference.q_ref
+        return targets, self._configuration_ref
 
     def _planned_trunk_targets(self, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
         """The trunk's target orientations (T x 3 x 3) and angular velocities (T x 3, world axes) at the ticks until
