@@ -249,12 +249,22 @@ def _push_direction(text: str) -> str:
 STANDING_TORQUE_WARNING = 0.8
 
 
+def _add_actuation(parser) -> None:
+    from .controller import ACTUATIONS
+
+    parser.add_argument(
+        "--actuation", choices=ACTUATIONS,
+        help="torque (the whole-body inverse dynamics) or position (IK and joint impedance); default: torque for a "
+             "robot whose every joint has a torque limit, else position",
+    )  # fmt: skip
+
+
 def _add_push(subparsers) -> None:
     from .controller import STRATEGIES
     from .push import DEFAULT_OBSERVE_S, DEFAULT_PUSH_DURATION_S, DEFAULT_SETTLE_S
 
     parser = subparsers.add_parser(
-        "push", help="push a simulated robot once under a balance controller (DESIGN §6) and report how it recovered"
+        "push", help="push a simulated robot once under a balance controller and report how it recovered"
     )
     parser.add_argument("robot", help="configured robot name, robot config (.toml) or URDF path")
     parser.add_argument("--impulse", type=float, required=True, metavar="J", help="impulse of the push (N s)")
@@ -264,6 +274,7 @@ def _add_push(subparsers) -> None:
     )  # fmt: skip
     parser.add_argument("--strategy", choices=STRATEGIES, default="full", help="balance controller (default: full)")
     parser.add_argument("--arms-tied", action="store_true", help="lock the arms to the trunk")
+    _add_actuation(parser)
     parser.add_argument("--duration", type=float, default=DEFAULT_PUSH_DURATION_S, help="push duration (s)")
     parser.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, help="standing before the push (s)")
     parser.add_argument("--observe", type=float, default=DEFAULT_OBSERVE_S, help="watching after the push (s)")
@@ -295,7 +306,7 @@ def _command_push(args) -> int:
         return push_command(
             robot, args.strategy, args.impulse, args.direction, args.duration, args.arms_tied,
             settle_s=args.settle, observe_s=args.observe, as_json=args.json, plot_path=args.plot, html_path=args.html,
-            viz=args.viz, viz_wait_s=args.viz_wait,
+            viz=args.viz, viz_wait_s=args.viz_wait, actuation=args.actuation,
         )  # fmt: skip
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
@@ -345,7 +356,7 @@ def _add_bench(subparsers) -> None:
     parser = subparsers.add_parser("bench", help="benchmarks of the controller in simulation")
     benchmarks = parser.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
     push = benchmarks.add_parser(
-        "push", help="J_max per robot, direction and strategy by bisection, beside the analytic bounds (issue 7)"
+        "push", help="J_max per robot, direction and strategy by bisection, beside the analytic bounds"
     )
     push.add_argument("--robots", nargs="+", default=list(DEFAULT_ROBOTS), metavar="ROBOT", help="robot names or files")
     push.add_argument(
@@ -354,6 +365,7 @@ def _add_bench(subparsers) -> None:
     )  # fmt: skip
     push.add_argument("--strategies", nargs="+", choices=list(STRATEGY_CELLS), default=list(STRATEGY_CELLS),
                       metavar="STRATEGY", help=f"some of {', '.join(STRATEGY_CELLS)} (default: all)")  # fmt: skip
+    _add_actuation(push)
     push.add_argument("--duration", type=float, default=DEFAULT_PUSH_DURATION_S, help="push duration (s)")
     push.add_argument("--resolution", type=float, default=DEFAULT_RESOLUTION_NS, help="bisection resolution (N s)")
     push.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, help="standing before the push (s)")
@@ -374,6 +386,7 @@ def _command_bench_push(args) -> int:
         results = run_push_benchmark(
             args.robots, args.directions, args.strategies, args.duration, args.out, workers=args.workers,
             scheduler=args.scheduler, resolution_ns=args.resolution, settle_s=args.settle, observe_s=args.observe,
+            actuation=args.actuation,
         )  # fmt: skip
     except KeyboardInterrupt:
         print(f"\ninterrupted: the finished trials are journaled in {args.out}; rerun the same command to resume",

@@ -102,6 +102,7 @@ class PushResult:
 
     Attributes:
         robot, strategy, arms_tied: Who was pushed, and under which controller.
+        actuation: How the controller drove the joints: ``"torque"`` or ``"position"``.
         impulse_ns, direction_deg, duration_s: The push: impulse (N s), direction (degrees from +x toward +y) and
             duration (s); its force is ``impulse_ns / duration_s``.
         survived: No fall and no step.
@@ -129,6 +130,7 @@ class PushResult:
     robot: str
     strategy: str
     arms_tied: bool
+    actuation: str
     impulse_ns: float
     direction_deg: float
     duration_s: float
@@ -216,6 +218,7 @@ def run_push(
     observe_s: float = DEFAULT_OBSERVE_S,
     simulation: Simulation | None = None,
     controller_options: dict | None = None,
+    actuation: str | None = None,
     log_period_s: float | None = None,
     on_tick: Callable[[PushTick], None] | None = None,
 ) -> PushResult:
@@ -233,6 +236,8 @@ def run_push(
         simulation: A :class:`~dipmpc.sim.Simulation` of ``robot`` to reuse (it is reset); a new one otherwise.
         controller_options: More keyword arguments of :class:`~dipmpc.controller.BalanceController` (gains,
             ``mpc_options``, ...); its tick is the simulation's time step.
+        actuation: ``"torque"`` or ``"position"``; by default the robot's
+            (:func:`~dipmpc.controller.default_actuation`).
         log_period_s: Record a :class:`dipmpc.viz.PushLog` with a sample every this many seconds (s) into
             :attr:`PushResult.log`; no log when ``None``.
         on_tick: Called every tick with a :class:`PushTick` (to record or show the trial as it runs).
@@ -262,7 +267,8 @@ def run_push(
 
     # A new controller per trial: reset() does not restore everything (the MPC's warm start survives it), and a
     # trial must not depend on the trials that ran before it.
-    controller = BalanceController(robot, strategy, arms_tied=arms_tied, tick_s=step_s, **(controller_options or {}))
+    controller = BalanceController(robot, strategy, arms_tied=arms_tied, tick_s=step_s, actuation=actuation,
+                                   **(controller_options or {}))  # fmt: skip
     sim.reset()
     sim.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
     extremes = _Extremes(plane, sim.mujoco_humanoid.effort_limits_nm)
@@ -322,6 +328,7 @@ def run_push(
         robot=robot.name,
         strategy=strategy,
         arms_tied=bool(arms_tied),
+        actuation=controller.actuation,
         impulse_ns=float(impulse_ns),
         direction_deg=degrees,
         duration_s=float(duration_s),
@@ -373,7 +380,8 @@ def format_result(result: PushResult, com_height_m: float | None = None) -> str:
     if result.min_cop_margin_m is not None:
         margin = f"{result.min_cop_margin_m * 1e3:8.1f} mm to the support edge"
     lines = [
-        f"{result.robot}, strategy {result.strategy}, {arms}: {result.impulse_ns:g} N s push at "
+        f"{result.robot}, strategy {result.strategy} ({result.actuation} actuation), {arms}: "
+        f"{result.impulse_ns:g} N s push at "
         f"{result.direction_deg:g} deg ({result.force_n:g} N for {result.duration_s:g} s) on {result.push_body} "
         f"({result.push_height_m:.3f} m high{com})",
         verdict,
@@ -407,6 +415,7 @@ def push_command(
     html_path: str | None = None,
     viz: bool = False,
     viz_wait_s: float = 0.0,
+    actuation: str | None = None,
 ) -> int:
     """``dipmpc push``: run one trial with a progress bar on stderr, print its result (a report, or JSON), and
     optionally plot it (:func:`dipmpc.viz.plot_push_log`), record it into an HTML file
@@ -461,7 +470,7 @@ def push_command(
             result = run_push(
                 robot, strategy, impulse_ns, direction, duration_s, arms_tied, settle_s=settle_s,
                 observe_s=observe_s, log_period_s=PLOT_LOG_PERIOD_S if plot_path is not None else None,
-                on_tick=on_tick,
+                on_tick=on_tick, actuation=actuation,
             )  # fmt: skip
         written = []
         if plot_path is not None:

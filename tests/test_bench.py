@@ -159,17 +159,20 @@ def test_a_line_cut_short_is_dropped_and_the_journal_goes_on(tmp_path):
 # --- the report --------------------------------------------------------------------------------------------------
 
 
-def test_targets_are_checked_with_their_factors():
+def test_targets_are_checked_with_their_factors_and_margins():
     rows = [
         {"robot": "r", "direction": direction, "strategy": strategy, "j_max_ns": j_max}
         for direction in ("forward", "backward")
-        for strategy, j_max in (("pd", 40.0), ("ankle", 46.0), ("full", 50.0), ("full-arms-tied", 51.0))
+        for strategy, j_max in (("pd", 30.0), ("com", 42.0), ("ankle", 46.0), ("hip", 46.5), ("full", 50.0),
+                                ("full-arms-tied", 51.0))  # fmt: skip
     ]
     lines = format_targets(rows)
-    assert "| r | forward | full ≥ 1.25 × pd | 50 vs 50 N·s (1.25 ×) | yes |" in lines
-    assert "| r | forward | full ≥ 1.1 × ankle | 50 vs 50.6 N·s (1.09 ×) | no: short by 0.6 N·s |" in lines
+    assert "| r | forward | full ≥ 1.5 × pd | 50 vs 45 N·s (1.67 ×) | yes |" in lines
+    assert "| r | forward | full ≥ 1.2 × com | 50 vs 50.4 N·s (1.19 ×) | no: short by 0.4 N·s |" in lines
+    assert "| r | backward | full ≥ hip + 1 N·s | 50 vs 47.5 N·s (1.08 ×) | yes |" in lines
+    assert "| r | backward | hip ≥ ankle + 1 N·s | 46.5 vs 47 N·s (1.01 ×) | no: short by 0.5 N·s |" in lines
     assert "| r | backward | full ≥ full-arms-tied | 50 vs 51 N·s (0.98 ×) | no: short by 1 N·s |" in lines
-    assert any("Not checked" in line and "full and pd forward" in line for line in format_targets(rows[2:4]))
+    assert any("Not checked" in line and "hip and ankle forward" in line for line in format_targets(rows[4:6]))
 
 
 def result_row(strategy: str, j_max_ns: float) -> dict:

@@ -1,4 +1,4 @@
-"""One push trial (DESIGN §6): success and failure of the naive pd baseline, determinism, the log, the CLI's JSON."""
+"""One push trial: success and failure of the naive pd baseline, determinism, the log, the CLI's JSON."""
 
 from __future__ import annotations
 
@@ -125,12 +125,23 @@ def test_push_command_json_has_every_field():
 
 @pytest.mark.parametrize(("name", "direction"), [("talos", "left"), ("g1", "right")])
 def test_full_keeps_the_trailing_foot_planted_in_a_sideways_push(name, direction):
-    # 0.6 x the analytic ankle bound (issue 6): the CoP runs onto the leading foot and the trailing one unloads.
+    # 0.6 x the analytic ankle bound: the CoP runs onto the leading foot and the trailing one unloads.
     robot = cached_robot(name)
     impulse_ns = 0.6 * ankle_bound_ns(push_geometry(robot, direction))
-    held = push(name, impulse_ns, direction, "full")
+    held = push(name, impulse_ns, direction, "full", actuation="position")
     assert held.survived, held.failure
     # Without the foot hold the trailing leg's impedance drags its unloaded foot along with the pelvis.
-    dragged = push(name, impulse_ns, direction, "full", controller_options={"foot_hold_share": 0.0})
+    dragged = push(name, impulse_ns, direction, "full", actuation="position",
+                   controller_options={"foot_hold_share": 0.0})  # fmt: skip
     assert dragged.stepped and "slid" in dragged.failure
     assert held.max_foot_slide_m < 0.8 * dragged.max_foot_slide_m
+
+
+def test_torque_mode_holds_the_unloaded_sole_as_a_contact():
+    # The same sideways push on TALOS under torque control: the soles are contact constraints of the QP, held by
+    # their own acceleration law, so the unloading foot slides less than under the position-mode foot hold.
+    impulse_ns = 0.6 * ankle_bound_ns(push_geometry(cached_robot("talos"), "left"))
+    held = push("talos", impulse_ns, "left", "full", actuation="position")
+    torqued = push("talos", impulse_ns, "left", "full", actuation="torque")
+    assert torqued.survived, torqued.failure
+    assert torqued.max_foot_slide_m < held.max_foot_slide_m

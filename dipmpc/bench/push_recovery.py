@@ -1,4 +1,4 @@
-"""The push-recovery benchmark (issue 7, DESIGN §6): J_max per robot, direction and strategy, beside the bounds.
+"""The push-recovery benchmark: J_max per robot, direction and strategy, beside the bounds.
 
 For every cell (robot, direction, strategy) an :class:`~dipmpc.bench.search.ImpulseSearch` finds the largest impulse
 survived, bracketing from the analytic ankle and ankle + hip bounds of :mod:`dipmpc.bounds`; each trial is one
@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Iterator, Sequence
 
 from ..bounds import DIRECTIONS, ankle_bound_ns, ankle_hip_bound_ns, push_geometry
+from ..controller import ACTUATIONS, default_actuation
 from ..errors import DipmpcError
 from ..push import DEFAULT_OBSERVE_S, DEFAULT_PUSH_DURATION_S, DEFAULT_SETTLE_S, direction_degrees, run_push
 from .journal import TrialJournal
@@ -35,6 +36,7 @@ from .sweep import run_searches
 # The benchmark's strategies: the controller's strategy and whether the arms are tied.
 STRATEGY_CELLS = {
     "pd": ("pd", False),
+    "com": ("com", False),
     "ankle": ("ankle", False),
     "hip": ("hip", False),
     "full": ("full", False),
@@ -73,6 +75,7 @@ class PushTrialSpec:
     robot: str
     strategy: str
     arms_tied: bool
+    actuation: str
     direction_deg: float
     impulse_ns: float
     duration_s: float
@@ -137,7 +140,7 @@ def run_trial(spec: PushTrialSpec) -> dict:
         )
     result = run_push(
         robot, spec.strategy, spec.impulse_ns, spec.direction_deg, spec.duration_s, spec.arms_tied,
-        settle_s=spec.settle_s, observe_s=spec.observe_s, simulation=simulation,
+        settle_s=spec.settle_s, observe_s=spec.observe_s, simulation=simulation, actuation=spec.actuation,
     )  # fmt: skip
     return result.as_dict()
 
@@ -184,7 +187,9 @@ def _direction_label(direction: str | float) -> str:
     return f"{direction_degrees(direction):g}"
 
 
-def _cells(robots: Sequence[str], directions: Sequence[str | float], strategies: Sequence[str]) -> list[PushCell]:
+def _cells(robots: Sequence[str], directions: Sequence[str | float], strategies: Sequence[str],
+           actuations: dict[str, str]) -> list[PushCell]:  # fmt: skip
+    """The benchmark's cells; ``com`` (a torque-level controller) only for the robots run in torque mode."""
     unknown = [s for s in strategies if s not in STRATEGY_CELLS]
     if unknown:
         raise DipmpcError(f"unknown strategies {', '.join(unknown)}: use some of {', '.join(STRATEGY_CELLS)}")
@@ -192,7 +197,11 @@ def _cells(robots: Sequence[str], directions: Sequence[str | float], strategies:
         labels = list(dict.fromkeys(_direction_label(d) for d in directions))
     except ValueError as error:
         raise DipmpcError(str(error)) from None
-    return [PushCell(r, d, s) for r in dict.fromkeys(robots) for d in labels for s in dict.fromkeys(strategies)]
+    cells = [PushCell(r, d, s) for r in dict.fromkeys(robots) for d in labels for s in dict.fromkeys(strategies)
+             if not (STRATEGY_CELLS[s][0] == "com" and actuations[r] != "torque")]  # fmt: skip
+    if not cells:
+        raise DipmpcError("strategy com needs torque actuation: add other strategies or run in torque mode")
+    return cells
 
 
 def run_push_benchmark(
@@ -209,6 +218,7 @@ def run_push_benchmark(
     observe_s: float = DEFAULT_OBSERVE_S,
     check_fractions: Sequence[float] = DEFAULT_CHECK_FRACTIONS,
     progress: bool = True,
+    actuation: str | None = None,
 ) -> dict:
     """Find J_max for every robot, direction and strategy; write ``results.json``, ``results.md`` and
     ``j_max.png`` into ``out_dir`` (atomically) and return what ``results.json`` holds.
@@ -226,6 +236,9 @@ def run_push_benchmark(
         settle_s, observe_s: Standing before the push and watching after it (s); the protocol's 1 s and 4 s.
         check_fractions: Fractions of J_max retried after the bisection (see :mod:`dipmpc.bench.search`).
         progress: Show a progress bar on stderr.
+        actuation: ``"torque"`` or ``"position"`` for every robot; by default each robot's own
+            (:func:`~dipmpc.controller.default_actuation`). ``com`` runs only in torque mode: its cells are left
+            out for robots in position mode.
     """
     from .. import load_robot
     from ..sim import Simulation
@@ -233,8 +246,11 @@ def run_push_benchmark(
     from .report import benchmark_command, write_results
 
     start = time.perf_counter()
-    cells = _cells(robots, directions, strategies)
+    if actuation is not None and actuation not in ACTUATIONS:
+        raise DipmpcError(f"unknown actuation {actuation!r}: use one of {', '.join(ACTUATIONS)}")
     loaded = {name: load_robot(name) for name in dict.fromkeys(robots)}
+    actuations = {name: actuation or default_actuation(robot) for name, robot in loaded.items()}
+    cells = _cells(robots, directions, strategies, actuations)
     fingerprints = {name: robot_fingerprint(robot) for name, robot in loaded.items()}
     bounds = {}
     for cell in cells:
@@ -250,8 +266,8 @@ def run_push_benchmark(
 
     def make_spec(cell: PushCell, impulse_ns: float) -> PushTrialSpec:
         strategy, arms_tied = STRATEGY_CELLS[cell.strategy]
-        return PushTrialSpec(cell.robot, strategy, arms_tied, direction_degrees(cell.direction), impulse_ns,
-                             duration_s, settle_s, observe_s, code, fingerprints[cell.robot])  # fmt: skip
+        return PushTrialSpec(cell.robot, strategy, arms_tied, actuations[cell.robot], direction_degrees(cell.direction),
+                             impulse_ns, duration_s, settle_s, observe_s, code, fingerprints[cell.robot])  # fmt: skip
 
     out_dir = Path(out_dir)
     journal = TrialJournal(out_dir / JOURNAL_NAME)
@@ -262,8 +278,8 @@ def run_push_benchmark(
         stats = run_searches(searches, make_spec, run_trial, executor, journal, progress, "push cells")
         reference_rows = references.rows()
     labels = robot_labels(loaded)
-    rows = [_row(cell, labels[cell.robot], searches[cell], stats.trials[cell], bounds[cell.robot, cell.direction],
-                 duration_s) for cell in cells]  # fmt: skip
+    rows = [_row(cell, labels[cell.robot], actuations[cell.robot], searches[cell], stats.trials[cell],
+                 bounds[cell.robot, cell.direction], duration_s) for cell in cells]  # fmt: skip
     push_points = {}
     for name, robot in loaded.items():
         simulation = Simulation(robot)
@@ -278,7 +294,8 @@ def run_push_benchmark(
         trial_wall_s[label] = sum(result["wall_time_s"] for result in stats.trials[cell].values())
     results = {
         "command": benchmark_command(robots, [c.direction for c in cells], strategies, duration_s, out_dir,
-                                     resolution_ns, settle_s, observe_s),  # fmt: skip
+                                     resolution_ns, settle_s, observe_s, actuation),  # fmt: skip
+        "actuation": {labels[name]: mode for name, mode in actuations.items()},
         "protocol": {
             "settle_s": settle_s,
             "push_duration_s": duration_s,
@@ -312,7 +329,7 @@ def robot_labels(loaded: dict) -> dict[str, str]:
             for given, robot in loaded.items()}  # fmt: skip
 
 
-def _row(cell: PushCell, robot_label: str, search: ImpulseSearch, trials: dict[float, dict],
+def _row(cell: PushCell, robot_label: str, actuation: str, search: ImpulseSearch, trials: dict[float, dict],
          bounds: tuple[float, float], duration_s: float) -> dict:  # fmt: skip
     """One cell's line of ``results.json``: ``robot`` is ``robot_label``, ``robot_file`` the robot as given."""
     strategy, arms_tied = STRATEGY_CELLS[cell.strategy]
@@ -332,6 +349,7 @@ def _row(cell: PushCell, robot_label: str, search: ImpulseSearch, trials: dict[f
         "strategy": cell.strategy,
         "controller": strategy,
         "arms_tied": arms_tied,
+        "actuation": actuation,
         "push_duration_s": duration_s,
         "j_max_ns": j_max,
         "censored": search.censored,

@@ -1,5 +1,5 @@
-"""The push-recovery benchmark's files: ``results.json``, ``results.md`` (with the targets of issue 7 §2 checked)
-and ``j_max.png``, each written atomically."""
+"""The push-recovery benchmark's files: ``results.json``, ``results.md`` (with its targets checked) and
+``j_max.png``, each written atomically."""
 
 from __future__ import annotations
 
@@ -10,22 +10,27 @@ from typing import Sequence
 
 from ..atomic import write_atomic, write_json_atomic, write_text_atomic
 
-# Issue 7 §2: (strategy, reference, factor, directions or None for every direction measured).
+# What the strategies must recover, each against a reference in the same cell: (strategy, reference, factor,
+# margin N·s, directions or None for every direction measured); met when J_max >= factor * reference + margin.
+# The MPC's strategies must beat the joint-PD posture hold and the plain whole-body QP clearly, and pay step by
+# step where the template says they do (forward and backward: a hip beats an ankle, the mass shifts beat a hip).
 TARGETS = (
-    ("full", "pd", 1.25, ("forward", "backward")),
-    ("full", "ankle", 1.1, ("forward", "backward")),
-    ("full", "full-arms-tied", 1.0, None),
+    ("full", "pd", 1.5, 0.0, None),
+    ("full", "com", 1.2, 0.0, None),
+    ("full", "hip", 1.0, 1.0, ("forward", "backward")),
+    ("hip", "ankle", 1.0, 1.0, ("forward", "backward")),
+    ("full", "full-arms-tied", 1.0, 0.0, None),
 )
 # A first failure at a push of at most this share of the ankle bound whose largest |torque| / limit reached the
 # ratio says so: the robot's actuators, not its balance, gave out (a falling robot saturates them anyway).
 SATURATED_TORQUE_RATIO = 0.99
 SMALL_PUSH_SHARE = 0.25
-_COLORS = {"pd": "0.6", "ankle": "tab:blue", "hip": "tab:green", "full": "tab:red", "full-arms-tied": "tab:orange"}
+_COLORS = {"pd": "0.6", "com": "0.3", "ankle": "tab:blue", "hip": "tab:green", "full": "tab:red", "full-arms-tied": "tab:orange"}
 
 
 def benchmark_command(
     robots: Sequence[str], directions: Sequence[str], strategies: Sequence[str], duration_s: float,
-    out_dir: str | Path, resolution_ns: float, settle_s: float, observe_s: float,
+    out_dir: str | Path, resolution_ns: float, settle_s: float, observe_s: float, actuation: str | None = None,
 ) -> str:  # fmt: skip
     """The ``dipmpc bench push`` command line that regenerates these results."""
     from .push_recovery import DEFAULT_RESOLUTION_NS
@@ -38,6 +43,8 @@ def benchmark_command(
     for option, value, default in options:
         if value != default:
             words += [option, f"{value:g}"]
+    if actuation is not None:
+        words += ["--actuation", actuation]
     words += ["--out", str(out_dir)]
     return shlex.join(words)
 
@@ -62,7 +69,7 @@ def _j_max_text(row: dict) -> str:
 
 
 def format_markdown(results: dict) -> str:
-    """The table a person reads, the push points, and the targets of issue 7 §2."""
+    """The table a person reads, the push points, and the targets."""
     protocol = results["protocol"]
     references = _references(results)
     lines = [
@@ -70,10 +77,14 @@ def format_markdown(results: dict) -> str:
         "",
         f"`{results['command']}`",
         "",
-        f"Protocol (DESIGN §6): stand {protocol['settle_s']:g} s on both feet, push horizontally with a rectangular "
+        f"Protocol: stand {protocol['settle_s']:g} s on both feet, push horizontally with a rectangular "
         f"force for {protocol['push_duration_s']:g} s, then {protocol['observe_s']:g} s in which the robot must "
         f"neither fall nor step. J_max (N·s) is found by bisection to {protocol['resolution_ns']:g} N·s, bracketed "
         "from the analytic bounds; every impulse tried below J_max survived, and J_max + the resolution failed.",
+        "",
+        "Actuation: " + ", ".join(f"{robot} {mode}" for robot, mode in results.get("actuation", {}).items())
+        + " (torque: the whole-body inverse-dynamics QP; position: IK and joint impedance; `pd` is the joint "
+          "impedance in both).",
         "",
         "Where the benchmark pushes: at the CoM of the heaviest trunk body, above the CoM; "
         + ("the bounds (the robot as one rigid body, with a hip flywheel for ankle + hip) and the template's "
@@ -115,7 +126,7 @@ def format_markdown(results: dict) -> str:
                          f"the first failure at {row['first_failure_ns']:g} N·s")  # fmt: skip
     if notes:
         lines += ["", "\\* Survival was not monotone in the impulse:", "", *(f"- {note}" for note in notes)]
-    lines += ["", "## Targets (issue 7 §2)", "", *format_targets(results["rows"])]
+    lines += ["", "## Targets", "", *format_targets(results["rows"])]
     return "\n".join(lines) + "\n"
 
 
@@ -136,21 +147,22 @@ def _saturation(row: dict) -> str:
 
 
 def format_targets(rows: Sequence[dict]) -> list[str]:
-    """The targets of issue 7 §2 as markdown lines: met or missed, and by how much."""
+    """The :data:`TARGETS` as markdown lines: met or missed, and by how much."""
     j_max = {(row["robot"], row["direction"], row["strategy"]): row["j_max_ns"] for row in rows}
     lines = ["| robot | direction | target | measured | met |", "| --- | --- | --- | --- | --- |"]
     missing = set()
     for robot in dict.fromkeys(row["robot"] for row in rows):
-        for strategy, reference, factor, directions in TARGETS:
+        for strategy, reference, factor, margin_ns, directions in TARGETS:
             measured = [row["direction"] for row in rows if row["robot"] == robot and row["strategy"] == strategy]
             for direction in directions or dict.fromkeys(measured):
                 key, reference_key = (robot, direction, strategy), (robot, direction, reference)
                 if key not in j_max or reference_key not in j_max:
                     missing.add(f"{strategy} and {reference}" + ("" if directions is None else f" {direction}"))
                     continue
-                value, needed = j_max[key], factor * j_max[reference_key]
+                value, needed = j_max[key], factor * j_max[reference_key] + margin_ns
                 ratio = value / j_max[reference_key] if j_max[reference_key] > 0 else math.inf
                 target = f"{strategy} ≥ {factor:g} × {reference}" if factor != 1.0 else f"{strategy} ≥ {reference}"
+                target += f" + {margin_ns:g} N·s" if margin_ns else ""
                 met = "yes" if value >= needed else f"no: short by {needed - value:g} N·s"
                 lines.append(f"| {robot} | {direction} | {target} | {value:g} vs {needed:g} N·s "
                              f"({ratio:.2f} ×) | {met} |")  # fmt: skip
