@@ -1,25 +1,30 @@
-"""Per-tick time of the robot-loop balance controller, ``BalanceController.step``, in MuJoCo, for talos and g1.
+"""Per-tick time of the robot-loop balance controller, ``BalanceController.step``, in MuJoCo, for talos and g1, in
+torque and position actuation.
 
 Each run stands the robot 1 s in its standing posture, pushes its torso forward for 0.1 s with half its analytic
-ankle bound (DESIGN §6; a moderate push, below the 0.6 x the controller must survive) and goes on 1.9 s, under the
-``full`` controller at a 1 kHz tick with the MPC every 10th tick; the simulation applies the command's joint
-impedance. Measured per tick with ``time.perf_counter``: ``BalanceController.step`` (mapping, MPC when it runs,
-whole-body IK, impedance references and feed-forward) and ``Simulation.step``. Reported: the median and p99 of
-the ticks in which the MPC ran (its plan changed), of the other ticks, the mean tick over the run, the mean
-simulation step, and the real-time factor of controller plus simulation (simulated time over the loop's wall time).
-Numbers are medians over ``--runs`` runs, with the range over runs. Before them, one run per robot is not counted
-(``--warmup``): a process's first run also loads the compiled kernels from their cache and builds the QP solvers'
-workspaces, a one-time cost of ~0.5-1 s that is printed apart (``warmup_real_time_factor`` in the JSON).
+ankle bound (a moderate push) and goes on 1.9 s, under the ``full`` controller at a 1 kHz tick with the MPC every
+10th tick. In torque mode a tick is the whole-body inverse-dynamics QP (the simulation applies its torques and a
+light joint damping); in position mode it is the IK, the acceleration QP and the inverse dynamics (the simulation
+applies the joint impedance). Measured per tick with ``time.perf_counter``: ``BalanceController.step`` and
+``Simulation.step``. Reported: the median and p99 of the ticks in which the MPC ran (its plan changed), of the other
+ticks, the mean tick over the run, the mean simulation step, and the real-time factor of controller plus simulation.
+Numbers are medians over ``--runs`` runs, with the range over runs; the two actuations take turns, run by run, and
+the torque / position ratio of mean ticks is the median of the runs' ratios. Before them, one run per robot and
+actuation is not counted (``--warmup``): a process's first run also loads the compiled kernels from their cache and
+builds the QP solvers' workspaces.
 
-BLAS runs single-threaded, as in a real-time loop (on this loaded two-core machine OpenBLAS's worker threads
-stall calls by a scheduler slice, ~4 ms); set ``OPENBLAS_NUM_THREADS`` to measure otherwise.
+Absolute times differ several-fold between machines: every run also times Pinocchio's ``computeAllTerms`` for the
+robot at its standing posture (the machine's yardstick), and the tables quote ticks beside it.
 
-Targets (issue 6), talos: MPC-tick median <= 1 ms, mean tick <= 300 µs, controller + simulation >= 3x real time.
+BLAS runs single-threaded, as in a real-time loop (on a loaded two-core machine OpenBLAS's worker threads stall
+calls by a scheduler slice, ~4 ms); set ``OPENBLAS_NUM_THREADS`` to measure otherwise.
 
-    python benchmarks/tick_timing.py [--robots talos g1] [--runs 3] [--json FILE] [--stages]
+Targets, talos: MPC-tick median <= 1 ms, mean tick <= 300 µs, controller + simulation >= 3x real time; the torque /
+position ratio of mean ticks <= 1.0 for every robot.
 
-``--stages`` adds one instrumented run per robot that times each stage of a tick (pendulum state, MPC, the plan's
-sub-CoM targets, kinematics, IK, acceleration QP, inverse dynamics, foot hold, the simulation step).
+    python benchmarks/tick_timing.py [--robots talos g1] [--actuation both] [--runs 3] [--json FILE] [--stages]
+
+``--stages`` adds one instrumented run per robot and actuation that times each stage of a tick.
 """
 
 from __future__ import annotations
@@ -34,11 +39,12 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
 
 import dipmpc  # noqa: E402
 from dipmpc.atomic import write_json_atomic  # noqa: E402
 from dipmpc.bounds import ankle_bound_ns, push_geometry  # noqa: E402
-from dipmpc.controller import BalanceController  # noqa: E402
+from dipmpc.controller import ACTUATIONS, BalanceController  # noqa: E402
 from dipmpc.sim import Simulation  # noqa: E402
 
 TICK_S = 1e-3
@@ -46,14 +52,37 @@ MPC_EVERY = 10
 STAND_S, PUSH_S, AFTER_S = 1.0, 0.1, 1.9
 PUSH_FRACTION_OF_ANKLE_BOUND = 0.5
 TARGETS = {"talos": {"median_us": 1000.0, "mean_tick_us": 300.0, "real_time_factor": 3.0}}
+TORQUE_OVER_POSITION_TARGET = 1.0
 
 
-def run_once(robot: dipmpc.Humanoid, simulation: Simulation) -> dict:
+def yardstick_us(robot: dipmpc.Humanoid, calls: int = 2000) -> float:
+    """Pinocchio's ``computeAllTerms`` for the robot at its standing posture (µs a call, best of 3 batches)."""
+    model = robot.model
+    data = model.createData()
+    q, v = robot.q_standing, np.zeros(model.nv)
+    best = np.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        for _ in range(calls):
+            pin.computeAllTerms(model, data, q, v)
+        best = min(best, (time.perf_counter() - start) / calls)
+    return best * 1e6
+
+
+def controller_for(robot: dipmpc.Humanoid, actuation: str) -> BalanceController:
+    return BalanceController(robot, "full", tick_s=TICK_S, mpc_every=MPC_EVERY, actuation=actuation)
+
+
+def push_force_n(robot: dipmpc.Humanoid) -> float:
+    return PUSH_FRACTION_OF_ANKLE_BOUND * ankle_bound_ns(push_geometry(robot, "forward"), PUSH_S) / PUSH_S
+
+
+def run_once(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) -> dict:
     """One stand-push-recover run; per-tick times in seconds and whether the robot stood it."""
-    controller = BalanceController(robot, "full", tick_s=TICK_S, mpc_every=MPC_EVERY)
+    controller = controller_for(robot, actuation)
     simulation.reset()
     simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
-    force_n = PUSH_FRACTION_OF_ANKLE_BOUND * ankle_bound_ns(push_geometry(robot, "forward"), PUSH_S) / PUSH_S
+    force_n = push_force_n(robot)
     ticks = round((STAND_S + PUSH_S + AFTER_S) / TICK_S)
     push_tick = round(STAND_S / TICK_S)
     step_s, sim_s = np.empty(ticks), np.empty(ticks)
@@ -89,55 +118,75 @@ def summarise(run: dict) -> dict:
         "mean_sim_step_us": float(np.mean(run["sim_s"]) * 1e6),
         "real_time_factor": run["simulated_s"] / run["wall_s"],
         "mpc_ticks": int(run["planned"].sum()),
+        "yardstick_us": run["yardstick_us"],
     }
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", nargs="+", default=["talos", "g1"])
-    parser.add_argument("--runs", type=int, default=3, help="runs per robot (interleaved between robots)")
-    parser.add_argument("--warmup", type=int, default=1, help="uncounted runs per robot first (default: 1)")
-    parser.add_argument("--json", type=Path, help="write one row per robot to this JSON file")
+    parser.add_argument("--actuation", choices=(*ACTUATIONS, "both"), default="both",
+                        help="torque, position, or both taking turns (default: both, with their ratio)")  # fmt: skip
+    parser.add_argument("--runs", type=int, default=3, help="runs per robot and actuation (interleaved)")
+    parser.add_argument("--warmup", type=int, default=1, help="uncounted runs per robot and actuation first")
+    parser.add_argument("--json", type=Path, help="write one row per robot and actuation to this JSON file")
     parser.add_argument("--stages", action="store_true",
-                        help="after the timed runs, one instrumented run per robot timing each stage of a tick")
+                        help="after the timed runs, one instrumented run per robot and actuation timing each stage")
     args = parser.parse_args(argv)
+    actuations = ACTUATIONS if args.actuation == "both" else (args.actuation,)
     robots = {name: dipmpc.load_robot(name) for name in args.robots}
     simulations = {name: Simulation(robot, TICK_S) for name, robot in robots.items()}
-    runs = {name: [] for name in robots}
-    warmup = {name: [] for name in robots}
+    keys = [(name, actuation) for name in robots for actuation in actuations]
+    runs = {key: [] for key in keys}
+    warmup = {key: [] for key in keys}
     for _ in range(args.warmup):
-        for name, robot in robots.items():
-            warmup[name].append(summarise(run_once(robot, simulations[name]))["real_time_factor"])
-    for name, factors in warmup.items():
+        for name, actuation in keys:
+            warmup[name, actuation].append(_real_time_factor(run_once(robots[name], simulations[name], actuation)))
+    for (name, actuation), factors in warmup.items():
         if factors:
-            print(f"{name}: warm-up run(s), not counted: {', '.join(f'{f:.2f}' for f in factors)}x real time",
-                  file=sys.stderr)  # fmt: skip
+            print(f"{name} {actuation}: warm-up run(s), not counted: {', '.join(f'{f:.2f}' for f in factors)}x "
+                  "real time", file=sys.stderr)  # fmt: skip
     for repeat in range(args.runs):
-        for name, robot in robots.items():
-            runs[name].append(run_once(robot, simulations[name]))
+        for name, actuation in keys:
+            run = run_once(robots[name], simulations[name], actuation)
+            run["yardstick_us"] = yardstick_us(robots[name])
+            runs[name, actuation].append(run)
         print(f"run {repeat + 1}/{args.runs} done", file=sys.stderr)
     rows = []
-    for name, robot_runs in runs.items():
+    for (name, actuation), robot_runs in runs.items():
         summaries = [summarise(run) for run in robot_runs]
-        row = {"robot": name, "strategy": "full", "tick_s": TICK_S, "mpc_every": MPC_EVERY,
+        row = {"robot": name, "actuation": actuation, "strategy": "full", "tick_s": TICK_S, "mpc_every": MPC_EVERY,
                "impulse_ns": robot_runs[0]["impulse_ns"], "runs": len(summaries),
                "survived": all(not (run["fell"] or run["stepped"]) for run in robot_runs),
-               "blas_threads": os.environ["OPENBLAS_NUM_THREADS"], "warmup_real_time_factor": warmup[name]}  # fmt: skip
+               "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
+               "warmup_real_time_factor": warmup[name, actuation]}  # fmt: skip
         for key in summaries[0]:
             values = [summary[key] for summary in summaries]
             row[key] = float(np.median(values))
             row[f"{key}_range"] = [float(min(values)), float(max(values))]
+        row["mean_tick_over_yardstick"] = float(np.median([s["mean_tick_us"] / s["yardstick_us"] for s in summaries]))
         row["targets"] = TARGETS.get(name)
         rows.append(row)
+    ratios = {}
+    if len(actuations) == 2:
+        for name in robots:
+            pairs = zip(runs[name, "torque"], runs[name, "position"])
+            per_run = [float(np.mean(t["step_s"]) / np.mean(p["step_s"])) for t, p in pairs]
+            ratios[name] = {"median": float(np.median(per_run)), "runs": per_run}
     if args.stages:
         for row in rows:
-            row["stages"] = stage_times(robots[row["robot"]], simulations[row["robot"]])
+            row["stages"] = stage_times(robots[row["robot"]], simulations[row["robot"]], row["actuation"])
     print_table(rows)
+    for name, ratio in ratios.items():
+        holds = ratio["median"] <= TORQUE_OVER_POSITION_TARGET
+        runs_text = ", ".join(f"{r:.2f}" for r in ratio["runs"])
+        print(f"{name}: torque / position mean tick {ratio['median']:.2f} (runs: {runs_text}); target <= "
+              f"{TORQUE_OVER_POSITION_TARGET:g} -> {'holds' if holds else 'MISSED'}")  # fmt: skip
     if args.stages:
         print_stages(rows)
     for row in rows:
         if not row["survived"]:
-            print(f"{row['robot']} fell or stepped in a run: its ticks include holding ones")
+            print(f"{row['robot']} {row['actuation']} fell or stepped in a run: its ticks include holding ones")
         targets = row["targets"]
         if targets:
             checks = [
@@ -149,21 +198,26 @@ def main(argv=None) -> int:
                  row["real_time_factor"] >= targets["real_time_factor"]),
             ]  # fmt: skip
             for label, value, target, holds in checks:
-                print(f"target {row['robot']} {label} {target}: {value:.1f} -> {'holds' if holds else 'MISSED'}")
+                print(f"target {row['robot']} {row['actuation']} {label} {target}: {value:.1f} -> "
+                      f"{'holds' if holds else 'MISSED'}")  # fmt: skip
     print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, "
           f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']})")  # fmt: skip
     if args.json:
-        write_json_atomic(args.json, rows)
+        write_json_atomic(args.json, {"rows": rows, "torque_over_position": ratios})
         print(f"wrote {args.json}")
     return 0
 
 
-def stage_times(robot: dipmpc.Humanoid, simulation: Simulation) -> dict:
+def _real_time_factor(run: dict) -> float:
+    return run["simulated_s"] / run["wall_s"]
+
+
+def stage_times(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) -> dict:
     """One run with each stage of the loop timed: per stage, its calls, median per call and mean per tick (µs).
 
     The stages are wrapped on the instances (a fraction of a µs each), so this run is not the timed ones above.
     """
-    controller = BalanceController(robot, "full", tick_s=TICK_S, mpc_every=MPC_EVERY)
+    controller = controller_for(robot, actuation)
     times: dict[str, list[float]] = {}
 
     def timed(owner, method: str, stage: str) -> None:
@@ -183,21 +237,34 @@ def stage_times(robot: dipmpc.Humanoid, simulation: Simulation) -> dict:
         (controller.robot, "pendulum_state", "pendulum state (planning ticks)"),
         (controller.mpc, "solve", "MPC (both planes)"),
         (controller, "_planned_sub_coms", "plan's sub-CoM targets"),
-        (ik, "shared_kinematics", "kinematics at the measured q"),
-        (ik, "solve", "whole-body IK"),
-        (ik, "accelerations", "acceleration QP"),
-        (ik, "feedforward", "inverse dynamics and contacts"),
-        (ik, "foot_hold", "foot hold"),
+    ]
+    if controller.torque_mode:
+        stages += [
+            (controller, "_planned_trunk_targets", "plan's trunk targets"),
+            (controller.dynamics, "update", "dynamics state (one pass)"),
+            (controller.observer, "update", "external-wrench observer"),
+            (ik, "solve", "whole-body IK (reference motion)"),
+            (controller.dynamics, "solve", "torque QP"),
+        ]
+    else:
+        stages += [
+            (ik, "shared_kinematics", "kinematics at the measured q"),
+            (ik, "solve", "whole-body IK"),
+            (ik, "accelerations", "acceleration QP"),
+            (ik, "feedforward", "inverse dynamics and contacts"),
+            (ik, "foot_hold", "foot hold"),
+        ]
+    stages += [
         (controller, "step", "controller tick (all of the above)"),
         (simulation, "step", "simulation step"),
     ]
     for owner, method, stage in stages:
         timed(owner, method, stage)
+    ticks = round((STAND_S + PUSH_S + AFTER_S) / TICK_S)
     try:
         simulation.reset()
         simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
-        force_n = PUSH_FRACTION_OF_ANKLE_BOUND * ankle_bound_ns(push_geometry(robot, "forward"), PUSH_S) / PUSH_S
-        ticks = round((STAND_S + PUSH_S + AFTER_S) / TICK_S)
+        force_n = push_force_n(robot)
         for tick in range(ticks):
             if tick == round(STAND_S / TICK_S):
                 simulation.push(np.array([force_n, 0.0, 0.0]), PUSH_S)
@@ -213,25 +280,28 @@ def stage_times(robot: dipmpc.Humanoid, simulation: Simulation) -> dict:
 
 def print_stages(rows) -> None:
     for row in rows:
-        print(f"\n{row['robot']}: stages of the loop (one instrumented run; µs)")
+        print(f"\n{row['robot']} {row['actuation']}: stages of the loop (one instrumented run; µs; yardstick "
+              f"{row['yardstick_us']:.1f} µs)")  # fmt: skip
         print(f"  {'stage':<38} {'calls':>6} {'median/call':>12} {'mean/tick':>10}")
         for stage, timing in row["stages"].items():
             print(f"  {stage:<38} {timing['calls']:>6} {timing['median_us']:>12.1f} {timing['per_tick_us']:>10.1f}")
 
 
 def print_table(rows) -> None:
-    print(f"\nBalanceController('full') at {1 / TICK_S:.0f} Hz, MPC every {MPC_EVERY} ticks; µs, median of runs [range]")
-    print(f"{'robot':<6} {'MPC tick median':>20} {'MPC tick p99':>20} {'other tick median':>18} {'mean tick':>18} "
-          f"{'sim step':>9} {'x real time':>16}")  # fmt: skip
+    print(f"\nBalanceController('full') at {1 / TICK_S:.0f} Hz, MPC every {MPC_EVERY} ticks; µs, median of runs "
+          "[range]; yardstick: Pinocchio computeAllTerms in the same runs")  # fmt: skip
+    print(f"{'robot':<6} {'actuation':<9} {'MPC tick median':>20} {'MPC tick p99':>20} {'other tick median':>18} "
+          f"{'mean tick':>18} {'sim step':>9} {'x real time':>16} {'yardstick':>10} {'mean/yard':>10}")  # fmt: skip
 
     def cell(row, key, digits=0):
         low, high = row[f"{key}_range"]
         return f"{row[key]:.{digits}f} [{low:.{digits}f}-{high:.{digits}f}]"
 
     for row in rows:
-        print(f"{row['robot']:<6} {cell(row, 'median_us'):>20} {cell(row, 'p99_us'):>20} "
+        print(f"{row['robot']:<6} {row['actuation']:<9} {cell(row, 'median_us'):>20} {cell(row, 'p99_us'):>20} "
               f"{cell(row, 'other_median_us'):>18} {cell(row, 'mean_tick_us'):>18} {row['mean_sim_step_us']:>9.0f} "
-              f"{cell(row, 'real_time_factor', 2):>16}")  # fmt: skip
+              f"{cell(row, 'real_time_factor', 2):>16} {row['yardstick_us']:>10.1f} "
+              f"{row['mean_tick_over_yardstick']:>10.1f}")  # fmt: skip
 
 
 if __name__ == "__main__":
