@@ -13,9 +13,9 @@ two actuation modes:
   along the plan, and the robot's joint impedance ``τ = τ_ff + kp (q_ref - q) + kd (v_ref - q̇)`` follows it, with
   the feed-forward torques of the planned motion.
 
-The strategies: ``ankle``, ``hip`` and ``full`` are the MPC's (docs/mpc.md); ``com`` is the torque QP with the MPC off,
-holding the standing CoM with the trunk upright, as a stock task-space inverse-dynamics controller would; ``pd``
-holds the standing posture with the joint impedance alone. A tick never returns NaN and never raises on a bad
+The strategies: ``ankle``, ``hip`` and ``full`` are the MPC's (:mod:`dipmpc.mpc`); ``com`` is the torque QP with the
+MPC off, holding the standing CoM with the trunk upright, as a stock task-space inverse-dynamics controller would;
+``pd`` holds the standing posture with the joint impedance alone. A tick never returns NaN and never raises on a bad
 numeric state: it holds a safe command and says so in the status.
 """
 
@@ -390,7 +390,7 @@ class BalanceController:
                 pendulum = robot.pendulum_state(q, v)
                 self._plan = self.mpc.solve(pendulum, self._observed_pushes(state, pendulum) if pushing else None)
                 self._planned = self._planned_sub_coms(self._plan, pendulum)
-                self._planned_trunk = self._planned_trunk_targets(self._plan)
+                self._planned_trunk = self._planned_trunk_motion(self._plan)
                 self._ticks_since_plan = 0
             targets, configuration_ref = self._plan_targets(state, pushing)
             plan_status = self._plan.status
@@ -469,39 +469,40 @@ class BalanceController:
             self._reference_motion = (start[7:].copy(), reference.v_ref[6:].copy())
             self._configuration_ref = reference.q_ref
         joint_start, joint_rates = self._reference_motion
-        trunk_rotations, trunk_rates = self._planned_trunk
+        trunk_rotation, trunk_rate = self._trunk_target(now)
         momentum = None
         if self.dynamics.weights.momentum > 0.0:
             momentum = self._plan_momentum_rate(state, com, relative, plan)
         targets = DynamicsTargets(
-            com_acceleration=com, relative_acceleration=relative, trunk_rotation=trunk_rotations[now],
-            trunk_angular_velocity=trunk_rates[now], momentum_rate=momentum,
+            com_acceleration=com, relative_acceleration=relative, trunk_rotation=trunk_rotation,
+            trunk_angular_velocity=trunk_rate, momentum_rate=momentum,
             posture_q=joint_start + (now * self.tick_s) * joint_rates, posture_v=joint_rates, **self._external(state),
         )  # fmt: skip
         return targets, self._configuration_ref
 
-    def _planned_trunk_targets(self, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
-        """The trunk's target orientations (T x 3 x 3) and angular velocities (T x 3, world axes) at the ticks until
-        the next plan: the trunk leans as the plan's upper rod, sagittal leans turning it about y, frontal ones about
-        -x, from its standing orientation."""
-        times = self._plan_times_s
-        leans, rates = [], []
+    def _planned_trunk_motion(self, plan: Plan) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """The upper rod's lean relative to standing (rad), its rate (rad/s) and acceleration (rad/s²) at the plan's
+        start, sagittal then frontal: the trunk turns with them until the next plan (:meth:`_trunk_target`)."""
+        motion = []
         for plane, standing in zip(PLANES, self._standing_upper_leans):
             planar = plan.planes[plane]
             (q0, dq0), a0 = planar.reference(0.0), planar.first_acceleration
-            leans.append(q0[1] - standing + dq0[1] * times + 0.5 * a0[1] * times**2)
-            rates.append(dq0[1] + a0[1] * times)
-        pitch, roll = leans[0], -leans[1]
-        cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
-        # R_y(pitch) R_x(roll), row by row.
-        turn = np.empty((times.size, 3, 3))
-        turn[:, 0, 0], turn[:, 0, 1], turn[:, 0, 2] = cp, sp * sr, sp * cr
-        turn[:, 1, 0], turn[:, 1, 1], turn[:, 1, 2] = 0.0, cr, -sr
-        turn[:, 2, 0], turn[:, 2, 1], turn[:, 2, 2] = -sp, cp * sr, cp * cr
-        rotations = turn @ self.dynamics.trunk_rotation_reference
-        angular = np.zeros((times.size, 3))
-        angular[:, 0], angular[:, 1] = -rates[1], rates[0]
-        return rotations, angular
+            motion.append((float(q0[1] - standing), float(dq0[1]), float(a0[1])))
+        return motion[0], motion[1]
+
+    def _trunk_target(self, now: int) -> tuple[np.ndarray, np.ndarray]:
+        """The trunk's target orientation (3 x 3) and angular velocity (3, world axes) ``now`` ticks into the plan:
+        it leans as the plan's upper rod, sagittal leans turning it about y, frontal ones about -x, from its standing
+        orientation."""
+        elapsed = float(self._plan_times_s[now])
+        (pitch0, pitch_rate, pitch_acceleration), (roll0, roll_rate, roll_acceleration) = self._planned_trunk
+        pitch = pitch0 + (pitch_rate + 0.5 * pitch_acceleration * elapsed) * elapsed
+        roll = -(roll0 + (roll_rate + 0.5 * roll_acceleration * elapsed) * elapsed)
+        cp, sp, cr, sr = math.cos(pitch), math.sin(pitch), math.cos(roll), math.sin(roll)
+        # R_y(pitch) R_x(roll).
+        turn = np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
+        angular = np.array([-(roll_rate + roll_acceleration * elapsed), pitch_rate + pitch_acceleration * elapsed, 0.0])
+        return turn @ self.dynamics.trunk_rotation_reference, angular
 
     def _plan_momentum_rate(self, state, com: np.ndarray, relative: np.ndarray, plan: Plan) -> np.ndarray:
         """The centroidal angular momentum's rate the targets imply (3, N m): the two masses' moments about the CoM at

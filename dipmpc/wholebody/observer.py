@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from ..jit import njit
 from .dynamics import GRAVITY_M_S2, DynamicsState
 
 DEFAULT_BANDWIDTH_HZ = 40.0
@@ -77,16 +78,13 @@ class ExternalWrenchObserver:
     def update(self, state: DynamicsState) -> bool:
         """Take the measured momentum of this tick's ``state`` (after :meth:`InverseDynamics.update`); returns
         :attr:`pushing`. Call :meth:`commanded` with the forces sent this tick before the next update."""
-        momentum = self._momentum
-        if self._measured and self._expected_rate is not None:
-            rate = self._expected_rate
-            blend, tick = self._blend, self.tick_s
-            self.force_n += blend * ((self.mass_kg * state.com_velocity - momentum[:3]) / tick - rate[:3] - self.force_n)
-            self.moment_nm += blend * ((state.angular_momentum - momentum[3:]) / tick - rate[3:] - self.moment_nm)
-        momentum[:3] = self.mass_kg * state.com_velocity
-        momentum[3:] = state.angular_momentum
+        expected = self._measured and self._expected_rate is not None
+        horizontal_n = _filter_momentum_rate(
+            self._momentum, state.com_velocity, state.angular_momentum, self._expected_rate if expected else
+            self._momentum, expected, self.mass_kg, self.tick_s, self._blend, self.force_n, self.moment_nm,
+        )  # fmt: skip
         self._measured = True
-        self.pushing = math.hypot(self.force_n[0], self.force_n[1]) > self.threshold_n
+        self.pushing = horizontal_n > self.threshold_n
         self.push_age_s = self.push_age_s + self.tick_s if self.pushing else 0.0
         return self.pushing
 
@@ -116,3 +114,20 @@ class ExternalWrenchObserver:
         point = state.com.copy()
         point[2] += self.push_height_above_com_m()
         return point
+
+
+@njit
+def _filter_momentum_rate(momentum, com_velocity, angular_momentum, expected_rate, expected, mass_kg, tick_s, blend,
+                          force, moment):  # fmt: skip
+    """One step of the estimate, in place: when the previous tick's commanded rate is known (``expected``), the
+    momentum's measured rate less it, low-pass filtered into ``force`` and ``moment``; then ``momentum`` (6,: linear,
+    angular) becomes this tick's. Returns the estimate's horizontal magnitude (N)."""
+    for axis in range(3):
+        linear = mass_kg * com_velocity[axis]
+        if expected:
+            force[axis] += blend * ((linear - momentum[axis]) / tick_s - expected_rate[axis] - force[axis])
+            moment[axis] += blend * ((angular_momentum[axis] - momentum[3 + axis]) / tick_s - expected_rate[3 + axis]
+                                     - moment[axis])  # fmt: skip
+        momentum[axis] = linear
+        momentum[3 + axis] = angular_momentum[axis]
+    return math.sqrt(force[0] * force[0] + force[1] * force[1])
