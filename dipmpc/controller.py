@@ -553,12 +553,13 @@ class BalanceController:
         """Blend the references of a lightly loaded leg towards those that keep its foot at its anchor.
 
         The joint impedance of a leg pulls the body back towards the IK's reference through the leg's foot. A foot
-        that carries little weight cannot pass that pull to the ground by friction and slides (a step, by DESIGN
-        §6): in a sideways push the trailing foot unloads while the pelvis runs away from the reference. So a leg
-        whose foot carries the share ``s < foot_hold_share`` of the weight (the feed-forward's split) takes the
-        weight ``1 - s / foot_hold_share`` of the references that hold its foot where the IK anchored it, given the
-        measured base and other joints: one Newton step of the foot's placement error, and the joint velocities
-        that keep the foot still. Its impedance then pins the foot, and the loaded leg balances the body.
+        that carries little weight cannot pass that pull to the ground by friction and slides (a step, by the
+        benchmark's rules, docs/protocol.md): in a sideways push the trailing foot unloads while the pelvis runs away
+        from the reference. So a leg whose foot carries the share ``s < foot_hold_share`` of the weight (the
+        feed-forward's split) takes the weight ``1 - s / foot_hold_share`` of the references that hold its foot where
+        the IK anchored it, given the measured base and other joints: one Newton step of the foot's placement error,
+        and the joint velocities that keep the foot still. Its impedance then pins the foot, and the loaded leg
+        balances the body.
         Updates ``joint_q_ref``, ``joint_v_ref`` (nv - 6, Pinocchio's joint order) in place.
         """
         # A blend below 5 % moves the references by little: spare a robot standing slightly off-centre the leg
