@@ -387,7 +387,7 @@ class BalanceController:
             plan_status = None
         else:
             if self._plan is None or self._ticks_since_plan >= self.mpc_every:
-                pendulum = robot.pendulum_state(q, v)
+                pendulum = self.dynamics.pendulum_state()
                 self._plan = self.mpc.solve(pendulum, self._observed_pushes(state, pendulum) if pushing else None)
                 self._planned = self._planned_sub_coms(self._plan, pendulum)
                 self._planned_trunk = self._planned_trunk_motion(self._plan)

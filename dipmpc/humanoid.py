@@ -385,13 +385,34 @@ class Humanoid:
         left, right = self.ankle_joint_ids
         ankle_jacobian = pin.getJointJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)[:3]
         ankle_jacobian += pin.getJointJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)[:3]
-        # Plain floats from here on: the planar maths is a few dozen scalar operations.
-        com, upper = data.com[0].tolist(), data.com[self.waist_joint_id].tolist()
-        com_rate, upper_rate = (jacobian @ v).tolist(), (upper_jacobian @ v).tolist()
-        ankle_rate = (ankle_jacobian @ v).tolist()
         oMi = data.oMi
-        ankle_left, ankle_right = oMi[left].translation.tolist(), oMi[right].translation.tolist()
-        hip_left, hip_right = (oMi[j].translation.tolist() for j in self.hip_joint_ids)
+        return self._pendulum_state(
+            data.com[0].tolist(), data.com[self.waist_joint_id].tolist(), (jacobian @ v).tolist(),
+            (upper_jacobian @ v).tolist(), oMi[left].translation.tolist(), oMi[right].translation.tolist(),
+            (ankle_jacobian @ v).tolist(), [oMi[j].translation.tolist() for j in self.hip_joint_ids],
+        )  # fmt: skip
+
+    def pendulum_state_from_motion(self, data: pin.Data, com: np.ndarray, upper_com: np.ndarray,
+                                   com_velocity: np.ndarray, upper_com_velocity: np.ndarray) -> PendulumState:  # fmt: skip
+        """The pendulum state from what a torque controller's tick has computed already: a Pinocchio ``data`` of
+        this robot's model whose joint placements and velocities a forward pass at ``q, v`` has filled
+        (``data.oMi``, ``data.v``), and the whole and upper CoMs' positions (3, m) and velocities (3, m/s), world
+        axes. The same map as :meth:`pendulum_state`, without its own pass over the model."""
+        left, right = self.ankle_joint_ids
+        oMi, velocities = data.oMi, data.v
+        # The ankle joints' origins' velocities in world axes: their placements' rotations turn the local ones.
+        ankle_rate = oMi[left].rotation @ velocities[left].linear + oMi[right].rotation @ velocities[right].linear
+        return self._pendulum_state(
+            com.tolist(), upper_com.tolist(), com_velocity.tolist(), upper_com_velocity.tolist(),
+            oMi[left].translation.tolist(), oMi[right].translation.tolist(), ankle_rate.tolist(),
+            [oMi[j].translation.tolist() for j in self.hip_joint_ids],
+        )  # fmt: skip
+
+    def _pendulum_state(self, com, upper, com_rate, upper_rate, ankle_left, ankle_right, ankle_rate_sum, hips
+                        ) -> PendulumState:  # fmt: skip
+        """The map from the whole and upper CoMs, the ankle joints' origins and the hip joints' origins (plain lists,
+        world axes) and the rates of the first three (the ankles' summed) onto both planes' pendulum."""
+        (hip_left, hip_right), ankle_rate = hips, ankle_rate_sum
         mass_ratio, upper_ratio = self.total_mass_kg / self.lower_mass_kg, self.upper_mass_kg / self.lower_mass_kg
         lower = [mass_ratio * c - upper_ratio * u for c, u in zip(com, upper)]
         lower_rate = [mass_ratio * c - upper_ratio * u for c, u in zip(com_rate, upper_rate)]

@@ -1,6 +1,8 @@
 """The robot-loop controller in MuJoCo, in torque and position mode: it stands, never returns NaN, and holds safely on
 bad input."""
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -155,7 +157,9 @@ def test_between_plans_the_measured_pendulum_state_is_computed_when_read_and_is_
         q[7:] += 0.01  # the caller reuses its buffers: the command's state is the tick's, not theirs
         v += 0.1
         expected = robot.pendulum_state(q_then, v_then)
-        assert command.pendulum.sagittal == expected.sagittal and command.pendulum.frontal == expected.frontal
+        for plane in ("sagittal", "frontal"):  # the planning ticks map the torque QP's pass: equal to rounding
+            got, want = dataclasses.astuple(command.pendulum.plane(plane)), dataclasses.astuple(expected.plane(plane))
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-12), plane
         assert not callable(command.measured_pendulum)  # computed once, then kept
     assert all(c.pendulum is not None for c in commands)
 

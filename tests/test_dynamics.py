@@ -88,6 +88,23 @@ def test_solutions_meet_every_hard_constraint_at_random_states(robot_name):
         check_solution(dynamics, result, targets)
 
 
+@pytest.mark.parametrize("robot_name", ["talos", "g1"])
+def test_the_pendulum_state_from_the_ticks_pass_is_the_robots_map(robot_name):
+    # The torque loop maps the robot onto its pendulum from InverseDynamics.update's pass, not one of its own.
+    robot = cached_robot(robot_name)
+    dynamics = InverseDynamics(robot)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        q = random_configuration(robot, rng, spread=0.3)
+        v = rng.normal(0.0, 0.5, robot.model.nv)
+        dynamics.update(q, v)
+        shared, own = dynamics.pendulum_state(), robot.pendulum_state(q, v)
+        for plane in ("sagittal", "frontal"):
+            np.testing.assert_allclose(shared.plane(plane).q, own.plane(plane).q, atol=1e-12)
+            np.testing.assert_allclose(shared.plane(plane).dq, own.plane(plane).dq, atol=1e-12)
+        np.testing.assert_allclose(shared.upper_com_m, own.upper_com_m, atol=1e-12)
+
+
 def test_the_closed_form_is_proxqps_optimum():
     robot = cached_robot("talos")
     closed, reference = InverseDynamics(robot), InverseDynamics(robot)

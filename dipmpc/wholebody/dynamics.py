@@ -49,6 +49,7 @@ import pinocchio as pin
 import proxsuite
 
 from ..humanoid import Humanoid
+from ..mapping import PendulumState
 from . import kernels
 from .contacts import SoleContacts
 from .ik import trunk_frame_id
@@ -396,6 +397,13 @@ class InverseDynamics:
         state.sole_rotations[:] = placements[1:, :3, :3]
         state.sole_positions[:] = placements[1:, :3, 3]
         return state
+
+    def pendulum_state(self) -> PendulumState:
+        """The pendulum state at the last :meth:`update`'s ``q, v``, from what it computed (the same map as
+        :meth:`dipmpc.Humanoid.pendulum_state`, without another pass over the model)."""
+        state = self.state
+        return self.robot.pendulum_state_from_motion(self._data, state.com, state.upper_com, state.com_velocity,
+                                                     state.upper_com_velocity)  # fmt: skip
 
     def solve(self, targets: DynamicsTargets) -> DynamicsResult:
         """Solve the tick's QP at the state of the last :meth:`update` (see the module docstring)."""
