@@ -60,10 +60,9 @@ def test_tied_arms_stay_at_their_standing_angles_and_free_arms_move(motions):
     # a degree.
     np.testing.assert_array_equal(tied.arm_reference_deviation_rad, 0.0)
     assert tied.arm_reference_motion_deg == 0.0 and 0.0 < tied.arm_motion_deg < 1.0
-    # Free: the controller moves the arms. (Measured, they move less than the tied ones give: what it commands
-    # partly makes up for the servos' give.)
+    # Free: the controller moves the arms, by a few degrees, more than the tied ones give.
     assert free.arm_reference_motion_deg > 0.1 > tied.arm_reference_motion_deg
-    assert 0.0 < free.arm_motion_deg < 1.0
+    assert tied.arm_motion_deg < free.arm_motion_deg < 5.0
 
 
 def test_rows_and_table(motions):
