@@ -9,7 +9,7 @@ limits, warm-started from the previous step; every QP solver installed for qpsol
 quadprog is timed, and the fastest is the ``pink`` row. A tick is timed whole: kinematics, QP, integration.
 
 All solvers are warmed up, then timed in interleaved batches so that they share the machine's load; the ratio to
-pink is the median of the ratios of batches timed back to back. Targets (issue 5): talos median <= 250 µs, and
+pink is the median of the ratios of batches timed back to back. Targets (``TARGET_US``, ``TARGET_RATIO_TO_PINK``): talos median <= 250 µs, and
 <= 0.5x pink's fastest.
 
     python benchmarks/ik_timing.py [--robots talos g1] [--json FILE]
@@ -31,7 +31,9 @@ import dipmpc  # noqa: E402
 from dipmpc.atomic import write_json_atomic  # noqa: E402
 from dipmpc.wholebody import IKWeights, WholeBodyIK  # noqa: E402
 
+# A quarter of the 1 ms tick, leaving the rest to the MPC, the torque QP and the simulation.
 TARGET_US = {"talos": 250.0}
+# Half of pink's fastest: what a solver built for this one problem should gain over a general one.
 TARGET_RATIO_TO_PINK = 0.5
 DT_S = 1e-3
 PINK_SOLVERS = ("proxqp", "daqp", "quadprog")

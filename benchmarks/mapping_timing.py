@@ -1,7 +1,7 @@
 """Time of the body-to-pendulum map, ``Humanoid.pendulum_state(q, v)``, per robot.
 
 Beside it, in the same run, Pinocchio's ``jacobianCenterOfMass`` alone (the floor of the map's cost), so the
-ratio is comparable across machines. Target (issue 2): talos median <= 30 µs.
+ratio is comparable across machines. Target (``TARGET_US``): talos median <= 30 µs.
 
     python benchmarks/mapping_timing.py [--robots talos g1 icub] [--json FILE]
 """
@@ -21,6 +21,7 @@ from timing import time_calls  # noqa: E402
 import dipmpc  # noqa: E402
 from dipmpc.atomic import write_json_atomic  # noqa: E402
 
+# The map runs every tick: 3 % of the 1 ms tick.
 TARGET_US = {"talos": 30.0}
 
 

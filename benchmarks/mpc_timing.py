@@ -19,7 +19,7 @@ BLAS runs single-threaded, as in a real-time loop: on this loaded two-core machi
 one call in five by a scheduler slice (~4 ms), which then dominates the p99. Set ``OPENBLAS_NUM_THREADS`` to
 measure otherwise.
 
-Target (issue 4): ``full``, both planes, 1 s horizon, proxsuite warm: median <= 300 µs.
+Target (``TARGET``): ``full``, both planes, 1 s horizon, proxsuite warm: median <= 300 µs.
 
     python benchmarks/mpc_timing.py [--robot talos] [--strategies full hip ankle] [--horizons 0.5 1.0 1.5]
                                     [--repeats 5] [--json FILE]
@@ -52,6 +52,7 @@ PUSH_DIRECTIONS = {"sagittal": "forward", "frontal": "left"}
 CONTROL_PERIOD_S = 0.01
 STAND_S, PUSH_S, RECOVER_S = 0.2, 0.1, 1.7
 PUSH_FRACTION_OF_ANKLE_BOUND = 0.8
+# The MPC runs every 10th 1 ms tick: at 300 µs a planning tick still fits in the tick with the rest of the loop.
 TARGET = {"backend": "proxsuite-warm", "strategy": "full", "horizon_s": 1.0, "median_us": 300.0}
 
 

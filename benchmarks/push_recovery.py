@@ -1,4 +1,4 @@
-"""The push-recovery benchmark of issue 7 (DESIGN §6): J_max per robot, direction and strategy in MuJoCo, beside
+"""The push-recovery benchmark (``docs/protocol.md``): J_max per robot, direction and strategy in MuJoCo, beside
 the analytic ankle and ankle + hip bounds. The same as ``dipmpc bench push``, with the same options:
 
     python benchmarks/push_recovery.py [--robots talos g1] [--directions forward backward left right]

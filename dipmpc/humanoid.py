@@ -2,7 +2,7 @@
 
 :class:`Humanoid` wraps a Pinocchio model and its :class:`~dipmpc.robot_config.RobotConfig`: the upper body is the
 subtree of the waist joint, the lower body everything else. It gives the masses and sub-CoMs (with Jacobians), the
-standing posture, the sole frames, the pendulum parameters and the per-tick pendulum state (DESIGN §1).
+standing posture, the sole frames, the pendulum parameters and the per-tick pendulum state (``docs/model.md``).
 
 World frame: x forward, y to the robot's left, z up, the ground at z = 0, and the standing posture puts the
 ankle point above the origin.

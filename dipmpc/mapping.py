@@ -1,4 +1,4 @@
-"""The map between a humanoid's two sub-CoMs and the state of its reconfigurable pendulum (DESIGN §1).
+"""The map between a humanoid's two sub-CoMs and the state of its reconfigurable pendulum (``docs/model.md``).
 
 In each plane the pendulum's masses are placed exactly on the robot's lower and upper sub-CoMs:
 

@@ -1,6 +1,6 @@
 """The reconfigurable double inverted pendulum (RDIP): parameters and equations of motion.
 
-Planar model (DESIGN §1). Rod 1 pivots at the ankle point, rod 2 at the top of rod 1; point mass ``m1`` slides
+Planar model (``docs/model.md``). Rod 1 pivots at the ankle point, rod 2 at the top of rod 1; point mass ``m1`` slides
 along rod 1 at distance ``d1`` from the ankle, ``m2`` along rod 2 at ``d2`` from the top of rod 1. Leans ``θ1``,
 ``θ2`` are absolute angles from the vertical, positive towards the plane's positive horizontal axis (+x forward
 in the sagittal plane, +y to the robot's left in the frontal plane).

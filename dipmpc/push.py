@@ -1,4 +1,4 @@
-"""One push-recovery trial in simulation, following the benchmark protocol of DESIGN §6.
+"""One push-recovery trial in simulation, following the benchmark protocol of ``docs/protocol.md``.
 
 :func:`run_push` stands the robot in its standing posture on both feet, runs the balance controller for
 ``settle_s`` (1 s), pushes the torso horizontally with a rectangular force for ``duration_s`` (0.1 s) and keeps the
@@ -222,7 +222,7 @@ def run_push(
     log_period_s: float | None = None,
     on_tick: Callable[[PushTick], None] | None = None,
 ) -> PushResult:
-    """Push ``robot`` once under a controller and say whether it recovered without stepping (DESIGN §6).
+    """Push ``robot`` once under a controller and say whether it recovered without stepping (``docs/protocol.md``).
 
     Args:
         robot: The humanoid.

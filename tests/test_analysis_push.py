@@ -1,4 +1,5 @@
-"""The paper's indicators on a simulated push (issue 9 §3): from the trial's own configurations, arms free and tied."""
+"""The paper's indicators on a simulated push (``docs/analysis.md``): from the trial's own configurations, arms free
+and tied."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from dipmpc.analysis import configuration_indicators, pearson_rho
 from dipmpc.analysis.push import PUSH_ARMS, SAMPLE_PERIOD_S, format_push_table, push_motion, push_row
 from dipmpc.sim import Simulation
 
-# A short protocol (1.6 s simulated per trial); the analysis' own is DESIGN §6's 1 s + 0.1 s + 4 s.
+# A short protocol (1.6 s simulated per trial); the analysis' own is docs/protocol.md's 1 s + 0.1 s + 4 s.
 SETTLE_S, PUSH_S, OBSERVE_S = 0.5, 0.1, 1.0
 IMPULSE_NS = 15.0
 

@@ -1,5 +1,5 @@
 """Whole-body IK: reachable targets reached with the feet fixed and the limits kept; unreachable ones best effort;
-tied arms untouched; feed-forward torques that balance the dynamics (DESIGN §3)."""
+tied arms untouched; feed-forward torques that balance the dynamics (``docs/wholebody.md``)."""
 
 import math
 

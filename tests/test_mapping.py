@@ -1,4 +1,4 @@
-"""The body-to-pendulum map: exact total CoM, exact inverse, rates from the Jacobians (DESIGN §1)."""
+"""The body-to-pendulum map: exact total CoM, exact inverse, rates from the Jacobians (``docs/model.md``)."""
 
 import math
 

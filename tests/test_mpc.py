@@ -1,11 +1,11 @@
-"""Contract tests of the balance MPC (issue 4 §4, DESIGN §2): what it promises for any sensible tuning.
+"""Contract tests of the balance MPC (``docs/mpc.md``): what it promises for any sensible tuning.
 
 Strategy semantics, constraints along optimal plans, slack only when the hard problem is infeasible, the ankle
 first and hip and mass shift for larger pushes, determinism, robustness to bad input, and the QP back-ends
 agreeing. The states come from closed-loop runs of the nonlinear template pendulum (:mod:`dipmpc.template`) under
 :meth:`PlanarMPC.control`, pushed at the CoM's height for 0.1 s from standing. Push sizes are fractions of the
-analytic ankle bound (DESIGN §6, :func:`dipmpc.bounds.ankle_bound_ns`): at half of it the ankles alone recover and
-the body leans visibly; at the bound the capture point reaches the support's edge, so the ankles alone no longer
+analytic ankle bound (``docs/protocol.md``, :func:`dipmpc.bounds.ankle_bound_ns`): at half of it the ankles alone
+recover and the body leans visibly; at the bound the capture point reaches the support's edge, so the ankles alone no longer
 have any room. Nothing here times anything: see ``benchmarks/mpc_timing.py``.
 """
 
@@ -316,7 +316,7 @@ def test_what_an_optimal_plan_applies_now_meets_every_constraint(robot_name, dir
     assert closest_to_edge_m < 1e-3
 
 
-# Known gap (issue 4): only the first interval is evaluated exactly; the later ones are linearised about standing
+# Known gap: only the first interval is evaluated exactly; the later ones are linearised about standing
 # and corrected along the previous plan, so a plan that departs from the previous one (right after a push) can
 # predict a nonlinear CoP up to ~0.19 m outside the support. The plan that is applied now stays inside it
 # (test_what_is_applied_now_...); relinearising the rows about the plan (``relinearise=True``) closes this, at about
@@ -356,7 +356,7 @@ def test_standing_and_small_pushes_need_no_slack(robot_name, direction, strategy
             assert tick.plan.max_slack <= SLACK_TOLERANCE
 
 
-# Known gap (issue 4): one slack per family over the whole horizon makes the penalty exact only above the sum of
+# Known gap: one slack per family over the whole horizon makes the penalty exact only above the sum of
 # the rows' multipliers (measured up to 9e5 against a weight of 1e5), so after a large push a plan can take 4-14 mm
 # of CoP slack that a plan without slack would avoid. Raising the weight to 1e7 closes it but changes the plans
 # (less hip and mass shift under `full`); per-row slacks would close it properly.

@@ -1,4 +1,4 @@
-"""The public contract (DESIGN, issues 4 and 6) is reachable from the package's top level, as the README uses it."""
+"""The public contract (README.md, docs/) is reachable from the package's top level, as the README uses it."""
 
 import numpy as np
 from conftest import cached_robot

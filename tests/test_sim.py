@@ -56,7 +56,8 @@ def static_torques(robot: dipmpc.Humanoid, q: np.ndarray) -> np.ndarray:
 
 
 class PostureHold:
-    """Joint impedance around the standing posture plus its static torques: the naive baseline of DESIGN §6."""
+    """Joint impedance around the standing posture plus its static torques: the benchmark's naive baseline
+    (docs/protocol.md)."""
 
     def __init__(self, sim: Simulation):
         robot = sim.robot
@@ -172,7 +173,7 @@ def test_posture_hold_stands_for_2_s(any_robot):
 
 
 def test_talos_posture_hold_survives_200_n_and_falls_at_300_n():
-    """DESIGN §5: a plain joint PD holding talos survives 200 N x 0.1 s forward and falls at 300 N."""
+    """A plain joint PD holding talos survives 200 N x 0.1 s forward and falls at 300 N."""
     survived = push_outcome("talos", 200.0)
     assert not survived.fallen and not survived.stepped
     fell = push_outcome("talos", 300.0)

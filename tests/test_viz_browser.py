@@ -38,7 +38,7 @@ from dipmpc.viz.scene import Frame
 WIDTH, HEIGHT = 1280, 720
 TOLERANCE = 40  # per channel, for colours drawn unlit (antialiased edges aside)
 SCREENSHOT_DIR_VARIABLE = "DIPMPC_SCREENSHOT_DIR"
-CHROMIUM_FLAGS = (  # DESIGN §7
+CHROMIUM_FLAGS = (  # headless, offline, no first-run or background work: docs/viewer.md
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
     f"--window-size={WIDTH},{HEIGHT}",

@@ -1,7 +1,7 @@
-"""The paper's indicators on a simulated push, with the arms free and with the arms tied (issue 9 §3).
+"""The paper's indicators on a simulated push, with the arms free and with the arms tied (``docs/analysis.md``).
 
-:func:`push_motion` runs one push-recovery trial (:func:`dipmpc.push.run_push`, the protocol of DESIGN §6), samples
-the measured configurations from the first tick of the push to the end of the trial at 100 Hz, and computes the
+:func:`push_motion` runs one push-recovery trial (:func:`dipmpc.push.run_push`, the protocol of ``docs/protocol.md``),
+samples the measured configurations from the first tick of the push to the end of the trial at 100 Hz, and computes the
 indicators of :mod:`.indicators` from them (:func:`~dipmpc.analysis.configuration_indicators`). "Arms tied" is
 the controller's own condition: it locks the arm joints at their standing angles relative to the trunk
 (``arms_tied=True``); the servos still give a little under the push, which :attr:`PushMotion.arm_deviation_rad`

@@ -1,4 +1,4 @@
-"""Benchmarks of the controller in simulation: the push-recovery J_max of issue 7 (``dipmpc bench push``).
+"""Benchmarks of the controller in simulation: the push-recovery J_max (``dipmpc bench push``, ``docs/protocol.md``).
 
 - :mod:`~dipmpc.bench.search`: the bisection for J_max of one cell, a state machine blind to how trials run;
 - :mod:`~dipmpc.bench.sweep`: many searches at once on any :class:`concurrent.futures.Executor`, with a journal;

@@ -1,4 +1,4 @@
-"""Balance MPC: a QP per tick that plans the pendulum's leans and mass shifts (DESIGN §2).
+"""Balance MPC: a QP per tick that plans the pendulum's leans and mass shifts (``docs/mpc.md``).
 
 :class:`PlanarMPC` plans one plane; :class:`BalanceMPC` runs one per plane (sagittal and frontal are
 independent in the model). Strategies are the same QP with coordinates frozen: ``ankle`` (the rods turn

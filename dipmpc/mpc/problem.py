@@ -47,7 +47,7 @@ _SELECTIONS = {
 SLACKS = ("cop_now_m", "cop_m", "capture_m", "reach", "friction")
 # Large so that slack is used only when nothing else works; the CoP now gives last. One slack covers a family's
 # rows over the whole horizon, so the penalty is exact only above the sum of their multipliers, measured up to 9e5
-# after large pushes: there a plan may take a few mm of CoP slack it could avoid (tests/test_mpc.py, issue 4).
+# after large pushes: there a plan may take a few mm of CoP slack it could avoid (tests/test_mpc.py).
 _SLACK_LINEAR_WEIGHT = 1e5
 _SLACK_QUADRATIC_WEIGHT = 1e3
 _SLACK_PRIORITY = {"cop_now_m": 100.0}

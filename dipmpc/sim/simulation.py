@@ -28,7 +28,7 @@ from .model import ModelOptions, build_mujoco_model
 # Falls and foot motion are checked every 10 ms: often enough for motions that take tenths of a second, and it
 # keeps their cost (a dozen µs) out of most steps.
 MONITOR_PERIOD_S = 0.01
-# Defaults of the fall and stepping criteria (DESIGN §6).
+# Defaults of the fall and stepping criteria (the benchmark protocol, docs/protocol.md).
 DEFAULT_FALL_HEIGHT_RATIO = 0.5
 DEFAULT_FALL_TILT_RAD = math.pi / 3.0
 DEFAULT_STEPPING_TOLERANCE_M = 0.005

@@ -1,4 +1,4 @@
-"""Looking at a humanoid and its pendulum (DESIGN §7): live in meshcat (:class:`Viewer`), recorded into a
+"""Looking at a humanoid and its pendulum (``docs/viewer.md``): live in meshcat (:class:`Viewer`), recorded into a
 self-contained HTML file (:class:`Recorder`), and plotted over time (:func:`plot_push_log`).
 
 Feeding a push to them, per simulation step::

@@ -1,7 +1,7 @@
 """The pendulum drawn over the robot: rods, masses, pivots, CoP, capture point, support polygon and push arrow.
 
-The pendulum lives in two vertical planes (sagittal x–z, frontal y–z, DESIGN §1); the overlay draws both in one 3-D
-picture (:func:`pendulum_points`):
+The pendulum lives in two vertical planes (sagittal x–z, frontal y–z, ``docs/model.md``); the overlay draws both in
+one 3-D picture (:func:`pendulum_points`):
 
 - each rod points along the direction whose sagittal and frontal projections lean by the plane's ``θ`` from the
   vertical, ``u ∝ (sin θs cos θf, cos θs sin θf, cos θs cos θf)``; rod 1 starts at the ankle point and is ``l1``

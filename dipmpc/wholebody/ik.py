@@ -1,4 +1,4 @@
-r"""Whole-body inverse kinematics that realises the pendulum's sub-CoM references on the robot (DESIGN §3).
+r"""Whole-body inverse kinematics that realises the pendulum's sub-CoM references on the robot (``docs/wholebody.md``).
 
 One quadratic program per control tick. Its variables are the joint displacements over the tick,
 :math:`\Delta q_j = \dot q_j \Delta t` (the joint velocities times the tick); the free-flyer's displacement is not a
