@@ -314,37 +314,38 @@ def _command_push(args) -> int:
 
 
 def _add_demo(subparsers) -> None:
+    from .demo import DEMO_DIRECTION, DEMO_IMPULSE_NS, DEMO_ROBOT
+
     parser = subparsers.add_parser(
-        "demo", help="the whole pipeline on defaults: map a robot, push it in MuJoCo under the full controller"
+        "demo", help="the whole pipeline on defaults: push TALOS in MuJoCo under the naive pd and under full"
     )
-    parser.add_argument("--robot", default="talos", help="configured robot name, robot config or URDF (default: talos)")
-    parser.add_argument("--strategy", default="full", help="balance controller (default: full)")
     parser.add_argument(
-        "--fraction", type=float, default=0.5,
-        help="push impulse as a fraction of the robot's analytic ankle bound, forward (default: 0.5)",
+        "--robot", default=DEMO_ROBOT,
+        help=f"configured robot name, robot config or URDF (default: {DEMO_ROBOT}, for which the push is chosen)",
     )  # fmt: skip
-    parser.add_argument("--out", default="results/demo", metavar="DIR", help="where the plot and the recording go")
+    parser.add_argument(
+        "--impulse", type=float, default=DEMO_IMPULSE_NS, metavar="J",
+        help=f"impulse of the push (N s; default: {DEMO_IMPULSE_NS:g}, which pd does not recover from and full does)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--direction", type=_push_direction, default=DEMO_DIRECTION,
+        help=f"forward, backward, left, right, or degrees from +x toward +y (default: {DEMO_DIRECTION})",
+    )  # fmt: skip
+    _add_actuation(parser)
+    parser.add_argument("--out", default="results/demo", metavar="DIR", help="where the plot and the recordings go")
     parser.set_defaults(run=_command_demo)
 
 
 def _command_demo(args) -> int:
-    from pathlib import Path
-
     from . import load_robot
-    from .bounds import ankle_bound_ns, push_geometry
-    from .push import push_command
+    from .demo import run_demo
 
-    robot = load_robot(args.robot)
-    _command_pendulum(argparse.Namespace(robot=args.robot, q=None, posture=None, json=False))
-    impulse = round(args.fraction * ankle_bound_ns(push_geometry(robot, "forward")), 1)
-    out = Path(args.out)
-    print(f"\npushing {robot.name} forward with {impulse} N s ({args.fraction:g} of its analytic ankle bound), "
-          f"strategy {args.strategy}:")  # fmt: skip
-    status = push_command(
-        robot, args.strategy, impulse, "forward", plot_path=str(out / "push.png"), html_path=str(out / "push.html")
-    )
-    print(f"\nwrote {out / 'push.png'} and {out / 'push.html'} (open it in a browser to replay the push)")
-    return status
+    try:
+        run_demo(load_robot(args.robot), args.impulse, args.direction, args.out, actuation=args.actuation)
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0
 
 
 def _add_bench(subparsers) -> None:

@@ -14,7 +14,7 @@ Feeding a push to them, per simulation step::
 
 from .demo import PrescribedMotion, ankle_sway, ankle_sway_configuration
 from .overlay import OVERLAY_COLORS, OverlayState, PendulumPoints, Push, capture_point, pendulum_points
-from .plots import PushLog, PushSample, plot_push_log
+from .plots import PushLog, PushSample, plot_push_comparison, plot_push_log
 from .recording import Recorder
 from .scene import CameraView, Frame, Scene
 from .server import MeshcatServer, VisualizationError
@@ -39,5 +39,6 @@ __all__ = [
     "ankle_sway_configuration",
     "capture_point",
     "pendulum_points",
+    "plot_push_comparison",
     "plot_push_log",
 ]

@@ -170,6 +170,53 @@ def plot_push_log(log: PushLog, path: str | Path) -> Path:
     return write_atomic(path, lambda temporary: figure.savefig(temporary, format="png", dpi=100))
 
 
+def plot_push_comparison(
+    logs: Sequence[PushLog], labels: Sequence[str], plane: str, path: str | Path, title: str = ""
+) -> Path:
+    """Draw the same push under several controllers side by side into a PNG at ``path`` (written atomically).
+
+    One column per log (headed by its label), in the push's ``plane`` (``"sagittal"`` or ``"frontal"``); rows: CoM
+    and CoP with the support bounds (m), leans θ1 and θ2 and the hip angle θ2 - θ1 (deg), k1 and k2. The rows share
+    their y axes, so that the columns compare at a glance; a log that ends early ended at a fall or a step.
+    ``title`` goes above the columns.
+    """
+    from matplotlib.figure import Figure
+
+    if len(logs) != len(labels) or not logs:
+        raise ValueError(f"give one label per log: {len(logs)} logs, {len(labels)} labels")
+    if plane not in PLANES:
+        raise ValueError(f"unknown plane {plane!r}: use one of {', '.join(PLANES)}")
+    column = PLANES.index(plane)
+    axis = _PLANE_AXES[plane]
+    figure = Figure(figsize=(5.5 * len(logs), 8), constrained_layout=True)
+    axes = figure.subplots(3, len(logs), sharex=True, sharey="row", squeeze=False)
+    for index, (log, label) in enumerate(zip(logs, labels)):
+        time = log.time_s
+        pushing = np.linalg.norm(log.push_force_n, axis=1) > 0.0
+        support = log.support_x_m if axis == "x" else log.support_y_m
+        top, leans, masses = axes[:, index]
+        top.fill_between(time, support[:, 0], support[:, 1], color="0.85", label="support polygon")
+        top.plot(time, log.com_m[:, column], color="k", label=f"CoM {axis}")
+        top.plot(time, log.cop_m[:, column], color="tab:red", label=f"CoP {axis}")
+        top.set_title(label)
+        theta1, theta2 = np.degrees(log.theta1_rad[:, column]), np.degrees(log.theta2_rad[:, column])
+        leans.plot(time, theta1, color="tab:green", label="θ1 (rod 1)")
+        leans.plot(time, theta2, color="tab:olive", label="θ2 (rod 2)")
+        leans.plot(time, theta2 - theta1, color="tab:brown", ls="--", label="hip angle θ2 - θ1")
+        masses.plot(time, log.k1[:, column], color="tab:purple", label="k1 = d1 / l1")
+        masses.plot(time, log.k2[:, column], color="tab:cyan", label="k2 = d2 / l2")
+        masses.set_xlabel("time (s)")
+        for panel in axes[:, index]:
+            _shade(panel, time, pushing)
+            panel.grid(True, alpha=0.3)
+            panel.legend(loc="upper right", fontsize="small")
+    axes[0, 0].set_ylabel(f"{axis} (m)")
+    axes[1, 0].set_ylabel("angle (deg)")
+    axes[2, 0].set_ylabel("k")
+    figure.suptitle(f"{title}: {plane} plane" if title else f"{plane} plane")
+    return write_atomic(path, lambda temporary: figure.savefig(temporary, format="png", dpi=100))
+
+
 def _shade(panel, time: np.ndarray, pushing: np.ndarray) -> None:
     """Shade the intervals where the push acts."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], pushing.astype(int), [0]])))
