@@ -11,7 +11,7 @@ from .mpc import BalanceMPC, MPCWeights, Plan, PlanarMPC, PlanarPlan, PlanStatus
 from .pendulum import PendulumParameters, ReconfigurablePendulum
 from .robot_config import LegConfig, RobotConfig, available_robots
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "BalanceController",
