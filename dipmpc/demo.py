@@ -8,7 +8,7 @@ between the two controllers' J_max on TALOS under torque actuation, backward: ``
 into an HTML file that replays it offline.
 
 Before the timed trials a short pushed warm-up loads every compiled kernel of the controllers. On a machine's first
-run Numba compiles them then (about a minute on two cores; :mod:`dipmpc.jit` caches the machine code on disk for
+run Numba compiles them then (a minute or more on two cores; :mod:`dipmpc.jit` caches the machine code on disk for
 later runs), and the demo says so; the trials' speed excludes it.
 """
 
@@ -58,8 +58,8 @@ def warm_up(
 
     def notice() -> None:
         noticed.set()
-        print("compiling the controller's kernels with Numba: the first run on this machine takes about a minute; "
-              "they are cached on disk for later runs ...", file=notes, flush=True)  # fmt: skip
+        print("compiling the controller's kernels with Numba: only the first run on this machine, a minute or more "
+              "on two cores; they are cached on disk for later runs ...", file=notes, flush=True)  # fmt: skip
 
     timer = threading.Timer(COMPILE_NOTICE_AFTER_S, notice)
     timer.daemon = True
