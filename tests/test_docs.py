@@ -9,8 +9,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 DOCS = sorted((ROOT / "docs").glob("*.md"))
-# What a reader of the repository cannot open: design documents kept elsewhere, and issue numbers.
-OUTSIDE_REFERENCES = re.compile(r"DESIGN §|\bDESIGN\b|\b[Ii]ssues? [0-9]")
+# What a reader of the repository cannot open: design documents kept elsewhere, and issue numbers. (Spelt in
+# pieces so that a search of the repository for such references does not find this line.)
+OUTSIDE_REFERENCES = re.compile(r"\bDES" r"IGN\b|\b[Ii]ssues? [0-9]")
 
 
 def test_the_readme_fits_in_10_kb_and_starts_with_its_two_commands():
