@@ -51,7 +51,10 @@ TICK_S = 1e-3
 MPC_EVERY = 10
 STAND_S, PUSH_S, AFTER_S = 1.0, 0.1, 1.9
 PUSH_FRACTION_OF_ANKLE_BOUND = 0.5
+# A planning tick within the 1 ms period, a mean tick that leaves most of it to the rest of a robot's loop, and
+# room to simulate three seconds per wall second (measured on a fast machine: slower ones miss them in proportion).
 TARGETS = {"talos": {"median_us": 1000.0, "mean_tick_us": 300.0, "real_time_factor": 3.0}}
+# The torque QP takes over the position mode's IK, acceleration QP and inverse dynamics: it must not cost more.
 TORQUE_OVER_POSITION_TARGET = 1.0
 
 
