@@ -19,10 +19,13 @@ BLAS runs single-threaded, as in a real-time loop: on this loaded two-core machi
 one call in five by a scheduler slice (~4 ms), which then dominates the p99. Set ``OPENBLAS_NUM_THREADS`` to
 measure otherwise.
 
-Target (issue 4): ``full``, both planes, 1 s horizon, proxsuite warm: median <= 300 µs.
+Targets: ``full``, both planes, 1 s horizon, proxsuite warm: median <= 300 µs (``standing``), <= 1 ms
+(``nonlinear``, whose QPs are ProxQP's only). With ``--mpc`` other than ``standing``, the same measurements of
+``standing`` take turns with it, replay by replay, and the ratio of their medians is printed: the machine's load
+moves both alike.
 
     python benchmarks/mpc_timing.py [--robot talos] [--strategies full hip ankle] [--horizons 0.5 1.0 1.5]
-                                    [--repeats 5] [--json FILE]
+                                    [--repeats 5] [--mpc standing] [--json FILE]
 """
 
 from __future__ import annotations
@@ -52,7 +55,10 @@ PUSH_DIRECTIONS = {"sagittal": "forward", "frontal": "left"}
 CONTROL_PERIOD_S = 0.01
 STAND_S, PUSH_S, RECOVER_S = 0.2, 0.1, 1.7
 PUSH_FRACTION_OF_ANKLE_BOUND = 0.8
-TARGET = {"backend": "proxsuite-warm", "strategy": "full", "horizon_s": 1.0, "median_us": 300.0}
+TARGET = {"backend": "proxsuite-warm", "strategy": "full", "horizon_s": 1.0}
+TARGET_MEDIAN_US = {"standing": 300.0, "nonlinear": 1000.0}
+# The QP back-ends each configuration can use (the nonlinear MPC solves its QPs with ProxQP only).
+CONFIGURATION_BACKENDS = {"nonlinear": ("proxsuite-warm",)}
 
 
 def recorded_states(robot: dipmpc.Humanoid) -> list[dict[str, tuple[np.ndarray, np.ndarray]]]:
@@ -129,7 +135,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     robot = dipmpc.load_robot(args.robot)
     states = recorded_states(robot)
-    cells = [(s, h, b) for s in args.strategies for h in args.horizons for b in args.backends]
+    configurations = [args.mpc] if args.mpc == "standing" else [args.mpc, "standing"]
+    cells = [(c, s, h, b) for c in configurations for s in args.strategies for h in args.horizons for b in args.backends
+             if b in CONFIGURATION_BACKENDS.get(c, BACKENDS)]  # fmt: skip
     times = {cell: [] for cell in cells}
     failures = {cell: 0 for cell in cells}
     # The machine's own tail: a fixed workload as long as a typical tick, timed between the replays.
@@ -140,44 +148,69 @@ def main(argv=None) -> int:
     warnings.filterwarnings("ignore", module="qpsolvers")
     warnings.filterwarnings("ignore", module="osqp")
     for repeat in range(args.repeats):
-        for strategy, horizon_s, backend in cells:
+        for configuration, strategy, horizon_s, backend in cells:
             if backend == "osqp" and repeat >= args.osqp_repeats:
                 continue
-            replay_times, failed = replay(robot, strategy, horizon_s, BACKENDS[backend], states, args.mpc)
-            times[strategy, horizon_s, backend].append(replay_times)
-            failures[strategy, horizon_s, backend] += failed
+            replay_times, failed = replay(robot, strategy, horizon_s, BACKENDS[backend], states, configuration)
+            times[configuration, strategy, horizon_s, backend].append(replay_times)
+            failures[configuration, strategy, horizon_s, backend] += failed
             probe.append(time_probe(probe_iterations, len(states) // 10))
         print(f"replay {repeat + 1}/{args.repeats} done ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
     rows = []
-    for strategy, horizon_s, backend in cells:
-        replays = times[strategy, horizon_s, backend]
+    for configuration, strategy, horizon_s, backend in cells:
+        replays = times[configuration, strategy, horizon_s, backend]
         calls_us = np.concatenate([r[1:] for r in replays]) * 1e6
         per_replay = [float(np.median(r[1:]) * 1e6) for r in replays]
         rows.append({
-            "robot": robot.name, "mpc": args.mpc, "backend": backend, "strategy": strategy,
+            "robot": robot.name, "mpc": configuration, "backend": backend, "strategy": strategy,
             "plane_strategies": plane_strategies(strategy), "horizon_s": horizon_s,
             "median_us": float(np.median(calls_us)), "p99_us": float(np.percentile(calls_us, 99)),
-            "replay_median_spread_us": [min(per_replay), max(per_replay)], "calls": int(calls_us.size),
+            "replay_median_spread_us": [min(per_replay), max(per_replay)], "replay_medians_us": per_replay,
+            "calls": int(calls_us.size),
             "first_call_us": float(np.median([r[0] for r in replays]) * 1e6),
             "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
-            "failed_fraction": failures[strategy, horizon_s, backend] / (len(replays) * len(states)),
+            "failed_fraction": failures[configuration, strategy, horizon_s, backend] / (len(replays) * len(states)),
         })  # fmt: skip
-    print_table(rows, len(states))
+    for configuration in configurations:
+        print(f"\nMPC configuration: {configuration} {CONFIGURATIONS[configuration]}")
+        print_table([r for r in rows if r["mpc"] == configuration], len(states))
+    if len(configurations) > 1:
+        print_ratios(rows, *configurations)
     probe_us = np.concatenate(probe) * 1e6
     print(f"\nmachine load: a fixed {np.median(probe_us):.0f} µs workload timed between the replays has p99 "
           f"{np.percentile(probe_us, 99):.0f} µs and max {probe_us.max():.0f} µs (load average "
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']})")
-    print(f"MPC configuration: {args.mpc} {CONFIGURATIONS[args.mpc]}")
-    target = next((r for r in rows if all(r[k] == v for k, v in TARGET.items() if k != "median_us")), None)
-    if target is not None:
-        holds = target["median_us"] <= TARGET["median_us"]
-        target["target_median_us"] = TARGET["median_us"]
-        print(f"\ntarget (full, both planes, 1 s horizon, proxsuite warm, median <= {TARGET['median_us']:.0f} µs): "
-              f"{target['median_us']:.0f} µs, {'holds' if holds else 'MISSED by ' + format(target['median_us'] / TARGET['median_us'], '.2f') + 'x'}")  # fmt: skip
+    target = next((r for r in rows if r["mpc"] == args.mpc and all(r[k] == v for k, v in TARGET.items())), None)
+    if target is not None and args.mpc in TARGET_MEDIAN_US:
+        limit = TARGET_MEDIAN_US[args.mpc]
+        holds = target["median_us"] <= limit
+        target["target_median_us"] = limit
+        print(f"\ntarget ({args.mpc}: full, both planes, 1 s horizon, proxsuite warm, median <= {limit:.0f} µs): "
+              f"{target['median_us']:.0f} µs, {'holds' if holds else 'MISSED by ' + format(target['median_us'] / limit, '.2f') + 'x'}")  # fmt: skip
     if args.json:
         write_json_atomic(args.json, rows)
         print(f"wrote {args.json}")
     return 0
+
+
+def print_ratios(rows, configuration: str, yardstick: str) -> None:
+    """Each measurement's median over the yardstick configuration's, the same strategy, horizon and back-end, and the
+    range of the ratio replay by replay (the two took turns, so each pair shared the machine's load)."""
+    print(f"\n{configuration} over {yardstick} (medians of the replays taking turns)")
+    print(f"{'strategy':<8} {'horizon':>7} {'backend':<15} {'ratio':>6} {'replay by replay':>16}")
+    by_cell = {(r["mpc"], r["strategy"], r["horizon_s"], r["backend"]): r for r in rows}
+    for row in rows:
+        if row["mpc"] != configuration:
+            continue
+        other = by_cell.get((yardstick, row["strategy"], row["horizon_s"], row["backend"]))
+        if other is None:
+            continue
+        ratio = row["median_us"] / other["median_us"]
+        pairs = [a / b for a, b in zip(row["replay_medians_us"], other["replay_medians_us"])]
+        row[f"over_{yardstick}"] = ratio
+        row[f"over_{yardstick}_per_replay"] = pairs
+        print(f"{row['strategy']:<8} {row['horizon_s']:>6.1f}s {row['backend']:<15} {ratio:>6.2f} "
+              f"{min(pairs):>5.2f}-{max(pairs):<5.2f}")
 
 
 def print_table(rows, ticks: int) -> None:

@@ -28,9 +28,12 @@ PLANES = ("sagittal", "frontal")
 # "relinearised": 0.05 s intervals, rows relinearised about each tick's first plan, a detected push expected to last
 # the benchmark protocol's 0.1 s, 0.01 kept from the reach ranges' ends: the hip strategy recovers from pushes
 # 2-14 % larger on the template (docs/template_push_relinearised.json), for 5-8x the solve time.
+# "nonlinear": multiple shooting of the exact pendulum by real-time SQP (dipmpc/mpc/nonlinear.py, docs/nonlinear_mpc.md).
 CONFIGURATIONS = {
     "standing": {},
     "relinearised": {"dt_s": 0.05, "relinearise": True, "push_duration_s": 0.1, "reach_margin": 0.01},
+    "nonlinear": {"nonlinear": True, "dt_s": 0.05, "push_duration_s": 0.1, "reach_margin": 0.01,
+                  "later_cop_margin_m": 0.01},
 }
 # Slack below this counts as none (m of CoP, or k / rad for the reach): ten times the QP's accuracy.
 SLACK_TOLERANCE = 1e-4
@@ -187,6 +190,14 @@ class PlanarMPC:
             one at every interval (the friction the feet can pass along the plane's axis); none when ``None``.
     """
 
+    def __new__(cls, *args, nonlinear: bool = False, **options):
+        # ``nonlinear=True`` builds the nonlinear MPC instead, a drop-in with the same solve and control.
+        if nonlinear:
+            from .nonlinear import NonlinearMPC
+
+            return NonlinearMPC(*args, **options)
+        return super().__new__(cls)
+
     def __init__(
         self,
         params: PendulumParameters,
@@ -203,6 +214,7 @@ class PlanarMPC:
         push_duration_s: float | None = None,
         relinearise: bool = False,
         friction_coefficient: float | None = None,
+        nonlinear: bool = False,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
