@@ -22,7 +22,7 @@ from conftest import cached_robot
 
 from dipmpc.bounds import ankle_bound_ns, direction_plane, push_geometry
 from dipmpc.limits import planar_limits
-from dipmpc.mpc import PLANES, SLACK_TOLERANCE, STRATEGIES, BalanceMPC, PlanarMPC, PlanStatus
+from dipmpc.mpc import CONFIGURATIONS, PLANES, SLACK_TOLERANCE, STRATEGIES, BalanceMPC, PlanarMPC, PlanStatus
 from dipmpc.pendulum import ReconfigurablePendulum, compiled_push_forces, forces_and_reaction
 from dipmpc.template import Push, TemplateSimulator
 
@@ -105,6 +105,7 @@ class Tick:
     external_force_n: float
     servo_acceleration: np.ndarray | None
     plan: object
+    push_ahead_s: float = 0.0
 
 
 def record_solves(mpc: PlanarMPC, ticks: list[Tick], also=None) -> None:
@@ -114,7 +115,7 @@ def record_solves(mpc: PlanarMPC, ticks: list[Tick], also=None) -> None:
     def recording(q, dq, external_force_n=0.0, servo_acceleration=None, push_ahead_s=0.0):
         plan = solve(q, dq, external_force_n, servo_acceleration, push_ahead_s)
         servo = None if servo_acceleration is None else np.array(servo_acceleration)
-        ticks.append(Tick(np.array(q), np.array(dq), external_force_n, servo, plan))
+        ticks.append(Tick(np.array(q), np.array(dq), external_force_n, servo, plan, push_ahead_s))
         if also is not None:
             also(ticks[-1])
         return plan
@@ -134,11 +135,11 @@ def run_closed_loop(c: Case, mpc: PlanarMPC, bound_fraction: float, duration_s: 
 
 
 @functools.lru_cache(maxsize=None)
-def closed_loop(robot_name: str, direction: str, strategy: str, bound_fraction: float):
-    """The template run and the MPC's ticks of ``strategy`` under a push of ``bound_fraction`` × the ankle bound
-    (shared between tests: read only)."""
+def closed_loop(robot_name: str, direction: str, strategy: str, bound_fraction: float, configuration: str = "standing"):
+    """The template run and the MPC's ticks of ``strategy`` (options :data:`CONFIGURATIONS` ``[configuration]``) under
+    a push of ``bound_fraction`` × the ankle bound (shared between tests: read only)."""
     c = case(robot_name, direction)
-    return run_closed_loop(c, c.mpc(strategy), bound_fraction)
+    return run_closed_loop(c, c.mpc(strategy, **CONFIGURATIONS[configuration]), bound_fraction)
 
 
 def shape(c: Case, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -270,11 +271,11 @@ def test_full_takes_a_small_push_on_the_ankles_and_recruits_hip_and_mass_shift_f
 # --- constraints and slack ----------------------------------------------------------------------------------------
 
 
-def optimal_ticks(robot_name, direction):
+def optimal_ticks(robot_name, direction, configuration="standing"):
     """Ticks with an optimal plan, over the small and the large push, every strategy."""
     for strategy in STRATEGIES:
         for bound_fraction in (SMALL_PUSH, LARGE_PUSH):
-            for tick in closed_loop(robot_name, direction, strategy, bound_fraction)[1]:
+            for tick in closed_loop(robot_name, direction, strategy, bound_fraction, configuration)[1]:
                 if tick.plan.status == PlanStatus.OPTIMAL:
                     yield strategy, tick
 
@@ -290,7 +291,7 @@ def input_ranges(c: Case, strategy: str) -> dict[int, tuple[float, float]]:
 
 
 # The runs use the MPC's default distance kept from the support's edges (m).
-COP_MARGIN_M = inspect.signature(PlanarMPC).parameters["cop_margin_m"].default
+COP_MARGIN_M = inspect.signature(PlanarMPC.__init__).parameters["cop_margin_m"].default
 
 
 @pytest.mark.parametrize("robot_name, direction", CASES)
@@ -316,14 +317,22 @@ def test_what_an_optimal_plan_applies_now_meets_every_constraint(robot_name, dir
     assert closest_to_edge_m < 1e-3
 
 
-# Known gap (issue 4): only the first interval is evaluated exactly; the later ones are linearised about standing
-# and corrected along the previous plan, so a plan that departs from the previous one (right after a push) can
-# predict a nonlinear CoP up to ~0.19 m outside the support. The plan that is applied now stays inside it
-# (test_what_is_applied_now_...); relinearising the rows about the plan (``relinearise=True``) closes this, at about
-# twice the solve time (test_a_relinearised_plan_keeps_its_nonlinear_cop_inside_the_support).
-@pytest.mark.xfail(reason="later intervals linearised about standing: see the comment above", strict=False)
+# Known gap of the condensed MPC (issue 4): only the first interval is evaluated exactly; the later ones are
+# linearised about standing and corrected along the previous plan, so a plan that departs from the previous one (right
+# after a push) can predict a nonlinear CoP up to ~0.19 m outside the support. The plan that is applied now stays
+# inside it (test_what_is_applied_now_...); relinearising the rows about the plan (``relinearise=True``) closes this,
+# at about twice the solve time (test_a_relinearised_plan_keeps_its_nonlinear_cop_inside_the_support). The nonlinear
+# MPC evaluates every row on the exact pendulum and calls a plan optimal only when its rows hold there.
+WHOLE_PLAN_CONFIGURATIONS = [
+    pytest.param("standing", marks=pytest.mark.xfail(reason="later intervals linearised about standing: see the "
+                                                            "comment above", strict=False)),
+    "nonlinear",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("configuration", WHOLE_PLAN_CONFIGURATIONS)
 @pytest.mark.parametrize("robot_name, direction", CASES)
-def test_an_optimal_plan_predicts_a_trajectory_inside_every_constraint(robot_name, direction):
+def test_an_optimal_plan_predicts_a_trajectory_inside_every_constraint(robot_name, direction, configuration):
     """Along the returned plan, what the plan itself predicts (``cop_m`` and ``inputs`` over the intervals, the
     coordinates at nodes 1..N) stays inside the margin-reduced support, the torque and force limits and the reach
     ranges (k1, k2, lean and hip angle) whenever its status is optimal."""
@@ -332,7 +341,9 @@ def test_an_optimal_plan_predicts_a_trajectory_inside_every_constraint(robot_nam
     reach = c.limits.reach
     ranges = {"theta1": reach.theta1_rad, "hip": reach.hip_angle_rad, "k1": reach.k1, "k2": reach.k2}
     worst_cop_m = 0.0
-    for strategy, tick in optimal_ticks(robot_name, direction):
+    optimal = 0
+    for strategy, tick in optimal_ticks(robot_name, direction, configuration):
+        optimal += 1
         plan = tick.plan
         worst_cop_m = max(worst_cop_m, float(np.max(plan.cop_m - high)), float(np.max(low - plan.cop_m)))
         for index, (lowest, highest) in input_ranges(c, strategy).items():
@@ -343,6 +354,7 @@ def test_an_optimal_plan_predicts_a_trajectory_inside_every_constraint(robot_nam
             assert np.all(planned[name] >= lowest - SOFT_ROW_TOLERANCE), (strategy, name)
             assert np.all(planned[name] <= highest + SOFT_ROW_TOLERANCE), (strategy, name)
     assert worst_cop_m <= SOFT_ROW_TOLERANCE, f"an optimal plan predicts its CoP {worst_cop_m * 1e3:.1f} mm beyond"
+    assert optimal > 0
 
 
 @pytest.mark.parametrize("robot_name, direction", CASES)
@@ -356,27 +368,53 @@ def test_standing_and_small_pushes_need_no_slack(robot_name, direction, strategy
             assert tick.plan.max_slack <= SLACK_TOLERANCE
 
 
-# Known gap (issue 4): one slack per family over the whole horizon makes the penalty exact only above the sum of
-# the rows' multipliers (measured up to 9e5 against a weight of 1e5), so after a large push a plan can take 4-14 mm
-# of CoP slack that a plan without slack would avoid. Raising the weight to 1e7 closes it but changes the plans
-# (less hip and mass shift under `full`); per-row slacks would close it properly.
-@pytest.mark.xfail(reason="slack penalty not exact over the horizon: see the comment above", strict=False)
+# Known gap of the condensed MPC (issue 4): one slack per family over the whole horizon makes the penalty exact only
+# above the sum of the rows' multipliers (measured up to 9e5 against a weight of 1e5), so after a large push a plan can
+# take 4-14 mm of CoP slack that a plan without slack would avoid. Raising the weight to 1e7 closes it but changes the
+# plans (less hip and mass shift under `full`); per-row slacks would close it properly. The nonlinear MPC has one slack
+# per interval.
+EXACT_PENALTY_CONFIGURATIONS = [
+    pytest.param("standing", marks=pytest.mark.xfail(reason="slack penalty not exact over the horizon: see the "
+                                                            "comment above", strict=False)),
+    "nonlinear",
+]  # fmt: skip
+
+
+def pin_slacks(mpc) -> None:
+    """Pin every slack variable of ``mpc``'s QP to zero: the hard problem."""
+    if isinstance(mpc, PlanarMPC):
+        for column in mpc.problem.slack_columns.values():
+            mpc.problem.variable_upper[column] = 0.0
+    else:
+        mpc.qp.variable_upper[mpc.problem.n_accelerations :] = 0.0
+
+
+def qp_slack(mpc, plan) -> float:
+    """The largest slack variable of the last QP ``mpc`` solved (for the nonlinear MPC, a plan's ``slack`` reports its
+    rows' violations on the exact pendulum instead, which the hard problem can have too)."""
+    if isinstance(mpc, PlanarMPC):
+        return plan.max_slack
+    return max(0.0, float(mpc.qp.qp.results.x[mpc.problem.n_accelerations :].max()))
+
+
+@pytest.mark.parametrize("configuration", EXACT_PENALTY_CONFIGURATIONS)
 @pytest.mark.parametrize("robot_name, direction", CASES)
-def test_slack_is_used_only_when_the_hard_problem_is_infeasible(robot_name, direction):
+def test_slack_is_used_only_when_the_hard_problem_is_infeasible(robot_name, direction, configuration):
     """A twin MPC with every slack pinned to zero solves the same QPs as the MPC in the loop (same states, same
     history) until one of them needs slack or finds no solution. At that first tick the hard problem must be
     infeasible: an exact penalty uses no slack while the hard problem has a solution."""
     c = case(robot_name, direction)
-    soft, hard = c.mpc("full"), c.mpc("full")
-    for column in hard.problem.slack_columns.values():
-        hard.problem.variable_upper[column] = 0.0
+    options = CONFIGURATIONS[configuration]
+    soft, hard = c.mpc("full", **options), c.mpc("full", **options)
+    pin_slacks(hard)
     first_divergence = []
 
     def compare(tick):
         if first_divergence:
             return
-        hard_plan = hard.solve(tick.q, tick.dq, tick.external_force_n, tick.servo_acceleration)
-        assert hard_plan.max_slack <= QP_ACCURACY  # the slacks are pinned to zero, to the QP's accuracy
+        hard_plan = hard.solve(tick.q, tick.dq, tick.external_force_n, tick.servo_acceleration,
+                               tick.push_ahead_s)  # fmt: skip
+        assert qp_slack(hard, hard_plan) <= QP_ACCURACY  # the slacks are pinned to zero, to the QP's accuracy
         if tick.plan.status != PlanStatus.OPTIMAL or hard_plan.status != PlanStatus.OPTIMAL:
             first_divergence.append((tick.plan, hard_plan))
 

@@ -75,12 +75,13 @@ def test_point_dynamics_slopes_are_their_derivatives():
 @pytest.mark.parametrize("strategy", ["ankle", "hip", "full"])
 def test_every_rows_slopes_in_the_plan_are_its_derivatives(strategy):
     """Each row of the horizon (point rows at both ends of every interval, with a push on the first intervals and the
-    CoP rows tightened later; reach rows; the final capture point and rates), assembled into the QP, has the
+    CoP rows tightened later; reach rows halfway and at the ends, with the masses' braking room; the final capture
+    point; the CoP now should the push stop), assembled into the QP, has the
     derivatives of its value in every planned acceleration, and the QP's bound is the row linearised about the
     plan."""
     params, limits, nominal = sagittal()
     mpc = NonlinearMPC(params, limits, nominal, strategy, intervals_s=[0.01, 0.02, 0.05, 0.1, 0.2, 0.3],
-                       rest_tolerance=0.1, later_cop_margin_m=0.02)  # fmt: skip
+                       later_cop_margin_m=0.02)  # fmt: skip
     problem = mpc.problem
     rng = np.random.default_rng(2)
     q, dq = nominal + rng.normal(0, 0.05, 4), rng.normal(0, 0.3, 4)
@@ -88,7 +89,7 @@ def test_every_rows_slopes_in_the_plan_are_its_derivatives(strategy):
     accelerations = rng.normal(0, 2, problem.n_accelerations)
     forces = np.zeros(2 * problem.steps)
     forces[:3] = 300.0
-    arguments = (x0, q, dq, rng.normal(0, 1, 4), 0.8, forces)
+    arguments = (x0, q, dq, rng.normal(0, 1, 4), 0.8, forces, rng.normal(0, 1, 4))
     evaluation = _Evaluation(problem, params)
     evaluation.rows(accelerations, *arguments, True)
     every_row = np.arange(problem.n_rows, dtype=np.int64)
@@ -132,3 +133,35 @@ def test_the_nonlinear_configuration_is_a_drop_in_for_the_planar_and_balance_mpc
         assert planar.first_acceleration.shape == (4,) and np.all(np.isfinite(planar.first_acceleration))
         assert planar.q.shape == (planar.time_s.size, 4) and planar.inputs.shape == (planar.time_s.size - 1, 4)
         assert planar.solve_time_s > 0.0 and planar.iterations >= 1
+
+
+def test_the_robot_loop_recovers_a_moderate_push_with_the_nonlinear_mpc():
+    """TALOS in MuJoCo under ``full`` with the nonlinear configuration: pushed forward, it neither falls nor steps,
+    leans, and comes back to standing, every command ok and finite."""
+    from dipmpc.controller import BalanceController
+    from dipmpc.sim import Simulation
+
+    robot = cached_robot("talos")
+    controller = BalanceController(robot, "full", mpc_options=CONFIGURATIONS["nonlinear"])
+    assert all(isinstance(mpc, NonlinearMPC) for mpc in controller.mpc.mpcs.values())
+    simulation = Simulation(robot)
+    simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
+    simulation.reset()
+    controller.reset()
+    commands = []
+    for tick in range(int(round(3.0 / simulation.timestep_s))):
+        if tick == int(round(0.5 / simulation.timestep_s)):
+            simulation.anchor_feet()
+            simulation.push(np.array([120.0, 0.0, 0.0]), 0.1)
+        command = controller.step(simulation.q, simulation.v)
+        commands.append(command)
+        simulation.step(command.tau_ff, command.q_ref, command.v_ref)
+        if simulation.fallen:
+            break
+    assert not simulation.fallen and not simulation.stepped, simulation.fall_reason
+    assert all(command.status.ok for command in commands)
+    assert all(np.all(np.isfinite(c.tau_ff)) and np.all(np.isfinite(c.q_ref)) for c in commands)
+    leans = [c.pendulum.sagittal.theta1_rad for c in commands if c.pendulum is not None]
+    standing = robot.pendulum_state(robot.q_standing).sagittal.theta1_rad
+    assert max(leans) > standing + 0.005
+    assert abs(leans[-1] - standing) < 0.01

@@ -17,7 +17,8 @@ ground pushing, friction :math:`|R_h| \le \mu R_z`, the ankle and hip torques an
 solve takes a few Gauss-Newton SQP steps from the previous plan moved on by the elapsed time: the rows and their
 exact slopes in the accelerations (:mod:`dipmpc.mpc.nonlinear_kernels`), one ProxQP solve, a line search on an
 exact penalty. Rows give way only through slack variables, one per interval (and one for the interval that starts
-now, one for the final capture point), penalised hard enough that they are used only when nothing else works.
+now, one for the reach ranges, one for the final capture point), penalised hard enough that they are used only when
+nothing else works.
 """
 
 from __future__ import annotations
@@ -33,16 +34,24 @@ import scipy.linalg
 
 from ..limits import PlanarLimits
 from ..pendulum import ACTUATION_INVERSE, PendulumParameters, ReconfigurablePendulum
-from . import nonlinear_kernels
+from . import SLACK_TOLERANCE, DisturbanceObserver, PlanarMPC, PlanStatus, nonlinear_kernels
 from .problem import _SELECTIONS, STRATEGIES, MPCWeights
 
 _INFINITY = 1e20
-# The condensed MPC's weights but a hundred times its acceleration weight: the plans' accelerations are the SQP's
+# The condensed MPC's weights but two hundred times its acceleration weight: the plans' accelerations are the SQP's
 # variables, and without it its steps swing between bang-bang extremes the rows' linearisation does not hold for
-# (on the template, TALOS pushed forward under `full`: 40.5 N s at 1e-2, 45.5 at 0.3, 47.75 at 1, 46.25 at 3).
-NONLINEAR_WEIGHTS = MPCWeights(acceleration=1.0)
+# (docs/nonlinear_mpc.md: on the template, `full` recovers 5-20 % larger pushes at 1 or 2 than at 1e-2).
+NONLINEAR_WEIGHTS = MPCWeights(acceleration=2.0)
+# An input row's unit (N m or N): the slack tolerance (1e-4) of a plan's rows is then 1e-3 N m of torque, the
+# condensed MPC's accuracy on its hard input rows.
+_INPUT_ROW_UNIT = 10.0
+# How much of the CoP margin the first interval may spend should a push stop before the next plan (as the condensed
+# MPC's, see build_nonlinear_problem).
+_PUSH_STOP_MARGIN_SHARE = 0.8
+# The deceleration (in g) a mass moving towards the end of its range counts on to stop (see build_nonlinear_problem).
+_MASS_BRAKING_G = 0.5
 # Slack families reported by a plan, as for the condensed MPC: the rows of the interval that starts now, the other
-# intervals' point rows, the final capture point and rates, the reach ranges.
+# intervals' point rows, the final capture point, the reach ranges.
 SLACKS = ("cop_now_m", "cop_m", "capture_m", "reach")
 
 
@@ -51,9 +60,11 @@ class NonlinearProblem:
     """What one plane's nonlinear MPC evaluates: the grid, the rows and the cost (built once).
 
     Row order over the horizon, every row read as ``value >= 0``: per interval ``k``, the point rows at its start,
-    then at its end (:attr:`point_rows` each), then node ``k+1``'s reach rows; last the final node's two capture rows
-    and its rest rows (two per rate). Point rows are in metres of CoP where the reaction is the weight (the CoP rows;
-    the others scaled to the foot's half-length per unit of their range).
+    then at its end (:attr:`point_rows` each), then the reach rows halfway through it and at its end; last the final
+    node's two capture rows.
+    Units: the CoP rows in metres of CoP where the reaction is the weight, the
+    vertical-reaction and friction rows in the foot's half-length per weight, the input rows per 10 N m (or N), the
+    reach rows in rad or k, the capture rows in metres.
     """
 
     times_s: np.ndarray  # (N+1,) node times
@@ -65,20 +76,20 @@ class NonlinearProblem:
     point_row_kinds: tuple[str, ...]
     reach_matrix: np.ndarray  # (r_reach x n)
     reach_constant: np.ndarray
+    reach_brake: np.ndarray  # (r_reach,) braking distance per squared rate towards the row's bound (mass rows)
     capture_low_m: float
     capture_high_m: float
-    rest_matrix: np.ndarray  # (r_rest x n)
-    rest_tolerance: float
     hessian: np.ndarray  # accelerations block
     gradient_from_state: np.ndarray  # (N n x 2 n)
     slack_of_row: np.ndarray  # (rows,) slack column of each row
     slack_priority: np.ndarray  # (slacks,)
     family_of_row: np.ndarray  # (rows,) index into SLACKS
-    cop_low_m: float
-    cop_high_m: float
     point_tightening_m: np.ndarray  # (2 N,) CoP kept further inside at each interval's start and end
     row_node: np.ndarray  # (rows,) the node whose state each row depends on
     row_interval: np.ndarray  # (rows,) the interval whose accelerations it depends on directly (-1: none)
+    stop_matrix: np.ndarray  # (2 x 6) the CoP rows now should the push stop, on the dynamics
+    stop_constant: np.ndarray
+    always_rows: np.ndarray  # the rows the QP always holds: those of what is applied now
 
     @property
     def steps(self) -> int:
@@ -121,11 +132,11 @@ def build_nonlinear_problem(
     reach_margin: float,
     friction_coefficient: float | None,
     least_vertical_share: float,
-    rest_tolerance: float | None,
-    capture_share: float = 1.0,
-    later_cop_margin_m: float | None = None,
-    tightening_time_s: float = 0.3,
+    later_cop_margin_m: float | None,
+    tightening_time_s: float,
 ) -> NonlinearProblem:
+    """The rows and the cost of ``strategy``'s nonlinear MPC over the intervals ``intervals_s`` (s), about the
+    standing pendulum ``nominal_q`` (arguments as for :class:`NonlinearMPC`)."""
     params = pendulum.params
     selection = _SELECTIONS[strategy]
     n = selection.shape[1]
@@ -165,17 +176,17 @@ def build_nonlinear_problem(
     for index, (low, high) in enumerate(input_ranges):
         if math.isinf(high):
             continue
-        on_input = np.concatenate([ACTUATION_INVERSE[index], [0.0, 0.0]])
-        size = half_foot_m / max(abs(low), abs(high))
-        add(-size * on_input, size * high, "input")
-        add(size * on_input, -size * low, "input")
+        on_input = np.concatenate([ACTUATION_INVERSE[index], [0.0, 0.0]]) / _INPUT_ROW_UNIT
+        add(-on_input, high / _INPUT_ROW_UNIT, "input")
+        add(on_input, -low / _INPUT_ROW_UNIT, "input")
     row_matrix, row_constant = np.array(rows), np.array(constants)
 
     reach = limits.reach
-    reach_rows, reach_constants = [], []
-    for direction, (low, high) in (
-        (np.array([1.0, 0.0, 0.0, 0.0]), reach.theta1_rad), (np.array([-1.0, 1.0, 0.0, 0.0]), reach.hip_angle_rad),
-        (np.array([0.0, 0.0, 1.0 / params.l1_m, 0.0]), reach.k1), (np.array([0.0, 0.0, 0.0, 1.0 / params.l2_m]), reach.k2),
+    reach_rows, reach_constants, reach_brakes = [], [], []
+    for direction, (low, high), rod_m in (
+        (np.array([1.0, 0.0, 0.0, 0.0]), reach.theta1_rad, 0.0), (np.array([-1.0, 1.0, 0.0, 0.0]), reach.hip_angle_rad, 0.0),
+        (np.array([0.0, 0.0, 1.0 / params.l1_m, 0.0]), reach.k1, params.l1_m),
+        (np.array([0.0, 0.0, 0.0, 1.0 / params.l2_m]), reach.k2, params.l2_m),
     ):  # fmt: skip
         on_free = direction @ selection
         if np.abs(on_free).max() < 1e-12:
@@ -185,49 +196,52 @@ def build_nonlinear_problem(
         low, high = min(low + reach_margin, standing), max(high - reach_margin, standing)
         reach_rows += [-on_free, on_free]
         reach_constants += [high - standing, standing - low]
+        # A mass must be able to stop before its range's end: moving towards it at k̇ it needs l k̇² / (2 a) more of
+        # it, with a the deceleration its force can count on (gravity alone, when it rises: the force only pushes).
+        reach_brakes += [rod_m / (2 * _MASS_BRAKING_G * params.gravity_m_s2)] * 2
     reach_matrix, reach_constant = np.array(reach_rows), np.array(reach_constants)
-
-    rest_rows = []
-    if rest_tolerance is not None:
-        for direction in (np.array([-1.0, 1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0 / params.l1_m, 0.0]),
-                          np.array([0.0, 0.0, 0.0, 1.0 / params.l2_m])):  # fmt: skip
-            on_free = direction @ selection
-            if np.abs(on_free).max() > 1e-12:
-                rest_rows.append(on_free)
-    rest_matrix = np.array(rest_rows).reshape(-1, n)
 
     hessian, gradient_from_state = _cost(params, selection, intervals, weights)
 
-    # Slacks: one per interval (its points and its end node's reach), one for the point that starts now, one for
-    # the final node.
+    # Slacks: one per interval for its point rows, one for the point that starts now, one for the reach rows over the
+    # whole horizon, one for the final capture point. Leaving a reach range ends the recovery as surely as the CoP
+    # leaving the support now, and a slack shared with the later CoP rows (in other units) would let it go loose
+    # whenever those give way.
     r, r_reach = row_matrix.shape[0], reach_matrix.shape[0]
+    now_slack, reach_slack, capture_slack = steps, steps + 1, steps + 2
     slack_of_row, family_of_row, row_node, row_interval = [], [], [], []
     for k in range(steps):
-        slack_of_row += [steps if k == 0 else k] * r + [k] * (r + r_reach)
-        family_of_row += [0 if k == 0 else 1] * r + [1] * r + [3] * r_reach
-        row_node += [k] * r + [k + 1] * (r + r_reach)
-        row_interval += [k] * (2 * r) + [-1] * r_reach
-    terminal_rows = 2 + 2 * rest_matrix.shape[0]
-    slack_of_row += [steps + 1] * terminal_rows
-    family_of_row += [2] * terminal_rows
-    row_node += [steps] * terminal_rows
-    row_interval += [-1] * terminal_rows
-    priority = np.ones(steps + 2)
-    priority[steps] = 100.0  # the CoP now gives last: beyond the support the foot tips at once
+        slack_of_row += [now_slack if k == 0 else k] * r + [k] * r + [reach_slack] * (2 * r_reach)
+        family_of_row += [0 if k == 0 else 1] * r + [1] * r + [3] * (2 * r_reach)
+        row_node += [k] * r + [k + 1] * r + [k] * r_reach + [k + 1] * r_reach
+        row_interval += [k] * (2 * r) + [k] * r_reach + [-1] * r_reach
+    slack_of_row += [capture_slack] * 2 + [now_slack] * 2
+    family_of_row += [2] * 2 + [0] * 2
+    row_node += [steps] * 2 + [0] * 2
+    row_interval += [-1] * 2 + [0] * 2
+    # The first interval's CoP rows should the push stop now: its inputs hold until the next plan, and without the
+    # push they give other accelerations and another ground reaction. For the one period that lasts they may use all
+    # but a fifth of the margin (kept for the model's errors along the plan).
+    stop_low, stop_high = cop_low - _PUSH_STOP_MARGIN_SHARE * cop_margin_m, cop_high + _PUSH_STOP_MARGIN_SHARE * cop_margin_m
+    stop_matrix = np.array([np.concatenate([tau1, [h, stop_high]]), np.concatenate([-tau1, [-h, -stop_low]])]) / weight_n
+    stop_constant = np.array([stop_high, -stop_low])
+    priority = np.ones(steps + 3)
+    # What is applied now gives last (beyond the support the foot tips at once), then the reach.
+    priority[now_slack], priority[reach_slack] = 100.0, 10.0
+    # The CoP rows keep further inside later on (growing to later_cop_margin_m over tightening_time_s): what is
+    # applied now may go to the margin, but the plan must not count on the whole foot for the rest of the recovery,
+    # which the next plans will find a little different.
     point_times = np.stack([times[:-1], times[1:]], axis=1).ravel()
     extra = 0.0 if later_cop_margin_m is None else max(later_cop_margin_m - cop_margin_m, 0.0)
     tightening = extra * np.minimum(point_times / tightening_time_s, 1.0)
-    standing_com = float(pendulum.com(q_star)[0])
-    capture_low = standing_com - capture_share * (standing_com - cop_low)
-    capture_high = standing_com + capture_share * (cop_high - standing_com)
     return NonlinearProblem(
         times_s=times, selection=selection, projection=projection, nominal_q=q_star, row_matrix=row_matrix,
         row_constant=row_constant, point_row_kinds=tuple(kinds), reach_matrix=reach_matrix,
-        reach_constant=reach_constant, capture_low_m=capture_low, capture_high_m=capture_high, rest_matrix=rest_matrix,
-        rest_tolerance=0.0 if rest_tolerance is None else float(rest_tolerance), hessian=hessian,
-        gradient_from_state=gradient_from_state, slack_of_row=np.array(slack_of_row),
-        slack_priority=priority, family_of_row=np.array(family_of_row), cop_low_m=cop_low, cop_high_m=cop_high,
-        point_tightening_m=tightening, row_node=np.array(row_node), row_interval=np.array(row_interval),
+        reach_constant=reach_constant, reach_brake=np.array(reach_brakes), capture_low_m=cop_low, capture_high_m=cop_high, hessian=hessian,
+        gradient_from_state=gradient_from_state, slack_of_row=np.array(slack_of_row), slack_priority=priority,
+        family_of_row=np.array(family_of_row), point_tightening_m=tightening, row_node=np.array(row_node),
+        row_interval=np.array(row_interval), stop_matrix=stop_matrix, stop_constant=stop_constant,
+        always_rows=np.r_[np.arange(row_matrix.shape[0]), len(slack_of_row) - 2, len(slack_of_row) - 1],
     )  # fmt: skip
 
 
@@ -378,21 +392,26 @@ class NonlinearPlan:
 
 class NonlinearMPC:
     """The nonlinear balance MPC of one plane (see the module docstring): a drop-in for
-    :class:`~dipmpc.mpc.PlanarMPC`, with the same :meth:`solve` and :meth:`control`.
+    :class:`~dipmpc.mpc.PlanarMPC`, with the same :meth:`solve` and :meth:`control` (which it shares).
 
     Args:
-        params, limits, nominal_q, strategy, weights, cop_margin_m, reach_margin, control_period_s, push_duration_s:
-            As for :class:`~dipmpc.mpc.PlanarMPC`.
-        horizon_s, dt_s, coarsen_after_s: Horizon and first interval (s), and when the intervals grow by ``dt_s``
-            (:func:`coarsening_intervals`), unless ``intervals_s`` gives the intervals one by one (s).
+        params, limits, nominal_q, strategy, cop_margin_m, reach_margin, control_period_s, push_duration_s: As for
+            :class:`~dipmpc.mpc.PlanarMPC`.
+        horizon_s, dt_s, coarsen_after_s: Horizon and first interval (s), and the times when the intervals grow by
+            ``dt_s`` (:func:`coarsening_intervals`), unless ``intervals_s`` gives the intervals one by one (s).
+        weights: Cost weights (:data:`NONLINEAR_WEIGHTS` by default).
         friction_coefficient: The horizontal ground reaction stays within this times the vertical one at every point
             (``None``: no friction rows).
-        iterations: SQP steps per solve.
-        slack_weight: Penalty per unit of slack (per metre of CoP): the rows give way only when nothing else works.
-        rest_tolerance: When given, the final node's hip-angle and mass-position rates (rad/s, k per s) stay within
-            it: the plan ends in a shape it can hold.
-        line_search: Shorten each SQP step until the exact penalty function decreases.
-        backend: ``"proxsuite"`` (the one QP solver of this MPC: a dense workspace, warm-started).
+        least_vertical_share: The ground pushes with at least this share of the weight at every point.
+        later_cop_margin_m, tightening_time_s: The CoP rows' margin grows from ``cop_margin_m`` now to this (m) over
+            that time (s): a robust plan, redone at every call, that does not count on the whole foot later.
+        iterations, max_iterations: SQP steps per solve: at least the first, and up to the second while the plan
+            breaks its own rows on the exact pendulum and still moves (after a push is seen).
+        slack_weight: Penalty per unit of slack (per metre of CoP).
+        qp_rows, screen: How many rows the QP holds at most, and how near to binding a row must be to enter it (a
+            change of the accelerations by ``screen``, rad/s² or m/s²; see :class:`_QP`).
+        backend: ``"proxsuite"``: ProxQP's dense solver, the one this MPC uses (measured against its sparse one on the
+            uncondensed multiple-shooting QP, which was ten times slower; see docs/nonlinear_mpc.md).
     """
 
     def __init__(
@@ -412,21 +431,15 @@ class NonlinearMPC:
         intervals_s=None,
         coarsen_after_s=(0.3, 0.7),
         friction_coefficient: float | None = 0.7,
+        least_vertical_share: float = 0.05,
+        later_cop_margin_m: float | None = None,
+        tightening_time_s: float = 0.3,
         iterations: int = 1,
         max_iterations: int = 8,
         slack_weight: float = 1e5,
-        rest_tolerance: float | None = None,
-        line_search: bool = True,
-        least_vertical_share: float = 0.05,
-        capture_share: float = 1.0,
-        later_cop_margin_m: float | None = None,
-        tightening_time_s: float = 0.3,
         qp_rows: int = 80,
-        screen: float = 0.03,
-        trust_region: float | None = None,
+        screen: float = 50.0,
     ):
-        from . import DisturbanceObserver
-
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
         if backend != "proxsuite":
@@ -438,8 +451,10 @@ class NonlinearMPC:
             raise ValueError(f"intervals_s must be at least two positive durations (s), got {intervals_s}")
         if push_duration_s is not None and not push_duration_s >= 0.0:
             raise ValueError(f"push_duration_s = {push_duration_s} must be >= 0 s, or None for pushes that stop now")
-        if not iterations >= 1:
-            raise ValueError(f"iterations = {iterations} must be at least 1")
+        if not 1 <= iterations <= max_iterations:
+            raise ValueError(f"need 1 <= iterations <= max_iterations, got {iterations} and {max_iterations}")
+        if friction_coefficient is not None and not friction_coefficient > 0.0:
+            raise ValueError(f"friction_coefficient = {friction_coefficient} must be positive, or None for no friction")
         self.strategy = strategy
         self.pendulum = ReconfigurablePendulum(params)
         self.limits = limits
@@ -447,61 +462,29 @@ class NonlinearMPC:
         self.weights = weights or NONLINEAR_WEIGHTS
         self.problem = build_nonlinear_problem(
             self.pendulum, limits, self.nominal_q, strategy, intervals_s, self.weights, cop_margin_m, reach_margin,
-            friction_coefficient, least_vertical_share, rest_tolerance, capture_share, later_cop_margin_m,
-            tightening_time_s,
+            friction_coefficient, least_vertical_share, later_cop_margin_m, tightening_time_s,
         )  # fmt: skip
         self.backend_name = backend
         self.observer = DisturbanceObserver(self.pendulum, control_period_s)
         self.replan_period_s = control_period_s
         self.push_duration_s = push_duration_s
-        self.iterations = int(iterations)
-        self.max_iterations = max(int(max_iterations), self.iterations)
-        self.line_search = bool(line_search)
+        self.iterations, self.max_iterations = int(iterations), int(max_iterations)
         self.slack_weight = float(slack_weight)
-        trust = None if trust_region is None else trust_region * (self.problem.selection.T @ np.array(
-            [1.0, 1.0, params.l1_m, params.l2_m]))  # fmt: skip
-        self._qp = _QP(self.problem, self.slack_weight, qp_rows, screen, trust)
+        self.qp = _QP(self.problem, self.slack_weight, qp_rows, screen)
         # The rows at the current plan and at a trial step along it.
         self._evaluations = (_Evaluation(self.problem, params), _Evaluation(self.problem, params))
         self._previous: NonlinearPlan | None = None
         self._shift_maps: dict[float, np.ndarray] = {}
 
-    # Gains (1/s², 1/s) of the servo that holds the frozen coordinates, as PlanarMPC's.
-    frozen_gains = ((2 * np.pi * 10.0) ** 2, 2 * 2 * np.pi * 10.0)
-
-    def servo_acceleration(self, q, dq) -> np.ndarray:
-        """Accelerations (4,) of the servo that pulls the state back onto the strategy's free subspace."""
-        problem = self.problem
-        on_plan_q = self.nominal_q + problem.selection @ (problem.projection @ (q - self.nominal_q))
-        on_plan_dq = problem.selection @ (problem.projection @ dq)
-        stiffness, damping = self.frozen_gains
-        return stiffness * (on_plan_q - q) + damping * (on_plan_dq - dq)
-
-    def control(self, q, dq) -> np.ndarray:
-        """Plan, then return the inputs ``u = (τ1, τ2, f1, f2)`` that realise it on the nonlinear pendulum (as
-        :meth:`dipmpc.mpc.PlanarMPC.control`)."""
-        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-            self.solve(q, dq)
-            return self.pendulum.inverse_dynamics(self.nominal_q, np.zeros(4), np.zeros(4))
-        force = self.observer.update(q, dq)
-        servo = self.servo_acceleration(q, dq)
-        ahead = 0.0
-        if force and self.push_duration_s is not None:
-            ahead = max(0.0, self.push_duration_s - self.observer.push_age_s)
-        plan = self.solve(q, dq, force, servo, ahead)
-        command = plan.first_acceleration + servo
-        push = self.pendulum.push_forces(q, force, self.pendulum.com(q)[1]) if force else None
-        inputs = self.pendulum.inverse_dynamics(q, dq, command, push)
-        self.observer.applied(inputs)
-        return inputs
+    # The robot loop's side of the MPC is the condensed one's: the observer, the frozen-coordinate servo, the inputs.
+    frozen_gains = PlanarMPC.frozen_gains
+    servo_acceleration = PlanarMPC.servo_acceleration
+    control = PlanarMPC.control
 
     def solve(self, q, dq, external_force_n: float = 0.0, servo_acceleration=None,
               push_ahead_s: float = 0.0) -> NonlinearPlan:
         """Plan from the current pendulum state ``(q, q̇)``; never raises on a bad numeric state (arguments as for
         :meth:`dipmpc.mpc.PlanarMPC.solve`)."""
-        from . import PlanStatus
-
         start = time.perf_counter()
         problem = self.problem
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
@@ -519,36 +502,53 @@ class NonlinearMPC:
             return self._fallback(np.zeros_like(x0), q, dq, servo, PlanStatus.INVALID_STATE, start, 0)
         height = float(self.pendulum.com(q)[1]) if force else 0.0
         forces = self._point_forces(force, push_ahead_s if force else 0.0)
+        # Should the push stop now, the same inputs accelerate the body by -M⁻¹ Q_push more.
+        stop = np.zeros(4)
+        if force:
+            stop = -np.linalg.solve(self.pendulum.mass_matrix(q), self.pendulum.push_forces(q, force, height))
         accelerations = self._warm_start()
-        arguments = (x0, q, dq, servo, height, forces)
+        arguments = (x0, q, dq, servo, height, forces, stop)
         here, there = self._evaluations
+        n_free = problem.n_free
         here.rows(accelerations, *arguments, True)
         merit = here.merit(accelerations, self.slack_weight)
         gradient = problem.gradient_from_state @ x0
         iterations = steps = 0
-        tolerance = _status_tolerance()
+        tolerance = SLACK_TOLERANCE
         while steps < self.max_iterations:
-            solution, used = self._qp.solve(here, gradient, accelerations)
+            solution, used = self.qp.solve(here, gradient, accelerations)
             iterations += used
             steps += 1
             if solution is None:
                 break
             step = solution - accelerations
             # Line search on the exact penalty: the longest of 1, 1/2, ..., 1/32 that lowers it by a small share of
-            # what the QP's model promised (Armijo), the shortest when none does.
-            promised = max(merit - self._qp.model_value(solution, gradient), 0.0)
+            # what the QP's model promised (Armijo). None does when the rows' linearisation fails this far from the
+            # plan: the plan then stays.
+            promised = max(merit - self.qp.model_value(solution, gradient), 0.0)
             length = 1.0
-            while True:
+            while length >= 1.0 / 32.0:
                 trial = accelerations + length * step
                 there.rows(trial, *arguments, False)
                 trial_merit = there.merit(trial, self.slack_weight)
-                if not self.line_search or trial_merit <= merit - 1e-4 * length * promised or length <= 1.0 / 32.0:
+                if trial_merit <= merit - 1e-4 * length * promised:
                     break
                 length *= 0.5
+            else:
+                length, trial, trial_merit = 0.0, accelerations.copy(), merit
+                there.values[:] = here.values
+            if length < 1.0 and there.violations()["cop_now_m"] > tolerance:
+                # What is applied now must not stay outside its rows: those of the first interval's start are linear in
+                # its accelerations, so the QP's answer for them meets them.
+                trial[:n_free] = solution[:n_free]
+                there.rows(trial, *arguments, False)
+                trial_merit = there.merit(trial, self.slack_weight)
             accelerations, merit = trial, trial_merit
             here, there = there, here
             # More steps only while the plan breaks its own rows and still moves (a push just seen).
-            if steps >= self.iterations and (here.largest_violation() <= tolerance or length * np.abs(step).max() < 1e-2):
+            if length == 0.0 or steps >= self.iterations and (
+                here.largest_violation() <= tolerance or length * np.abs(step).max() < 1e-2
+            ):
                 break
             if steps < self.max_iterations:
                 here.rows(accelerations, *arguments, True)
@@ -617,12 +617,6 @@ def coarsening_intervals(horizon_s: float, dt_s: float, coarsen_after_s=(0.3, 0.
     return np.array(intervals)
 
 
-def _status_tolerance() -> float:
-    from . import SLACK_TOLERANCE
-
-    return SLACK_TOLERANCE
-
-
 def _shift_map(times_s: np.ndarray, elapsed_s: float) -> np.ndarray:
     """(N x N): each interval's acceleration as the average of a plan's over the same interval ``elapsed_s`` later
     (zero past the plan's end)."""
@@ -643,15 +637,15 @@ class _Evaluation:
         self._families = np.zeros(len(SLACKS))
         self._x0 = None
 
-    def rows(self, accelerations, x0, q, dq, servo, height, forces, with_slopes: bool) -> None:
+    def rows(self, accelerations, x0, q, dq, servo, height, forces, stop, with_slopes: bool) -> None:
         p, problem = self.params, self.problem
         self._x0 = x0
         nonlinear_kernels.horizon_rows(
             p.m1_kg, p.m2_kg, p.l1_m, p.gravity_m_s2, p.inertia1_kgm2, p.inertia2_kgm2, problem.times_s,
             problem.selection, problem.nominal_q, x0, accelerations, q, dq, servo, height, forces,
             problem.point_tightening_m, problem.row_matrix, problem.row_constant, problem.reach_matrix,
-            problem.reach_constant, problem.capture_low_m, problem.capture_high_m, problem.rest_matrix,
-            problem.rest_tolerance, with_slopes, self.values, self.slopes,
+            problem.reach_constant, problem.reach_brake, problem.capture_low_m, problem.capture_high_m, stop,
+            problem.stop_matrix, problem.stop_constant, with_slopes, self.values, self.slopes,
         )  # fmt: skip
 
     def merit(self, accelerations, slack_weight: float) -> float:
@@ -677,12 +671,14 @@ class _QP:
     """The SQP step's QP in ``[a; s]``: the cost, the rows linearised at the plan (``value + J (a - ā) + s >= 0``),
     the slacks ``s >= 0``; one ProxQP dense workspace, warm-started from the previous solution.
 
-    Only rows that may bind enter it, at most ``slots`` of them: those whose value is below ``screen`` (in their
-    units: metres of CoP, rad, k), nearest first, and those that held the previous solution. A row keeps its slot
-    while it stays in, so that its multiplier warm-starts the next solve.
+    Only rows that may bind enter it, at most ``slots`` of them: those of what is applied now (the first interval's
+    start) always, those that held the previous solution, then those
+    that a change of the accelerations by less than ``screen`` (rad/s², m/s²) could take to their bound, nearest
+    first (:func:`~dipmpc.mpc.nonlinear_kernels.choose_rows`). A row keeps its slot while it stays in, so that its
+    multiplier warm-starts the next solve.
     """
 
-    def __init__(self, problem: NonlinearProblem, slack_weight: float, slots: int, screen: float, trust=None):
+    def __init__(self, problem: NonlinearProblem, slack_weight: float, slots: int, screen: float):
         import proxsuite
 
         self._proxqp = proxsuite.proxqp
@@ -698,11 +694,10 @@ class _QP:
         self.upper = np.full(self.slots, _INFINITY)
         self.chosen = np.full(self.slots, -1, dtype=np.int64)
         self._wanted = np.zeros(problem.n_rows, dtype=np.bool_)
+        self._distance = np.empty(problem.n_rows)
         self.variable_lower = np.full(self.n_variables, -_INFINITY)
         self.variable_upper = np.full(self.n_variables, _INFINITY)
         self.variable_lower[n_a:] = 0.0
-        # The step's bound per acceleration (rad/s² for the leans, m/s² for the mass positions), or None.
-        self.trust = None if trust is None else np.tile(np.asarray(trust, dtype=float), problem.steps)
         self.qp = proxsuite.proxqp.dense.QP(self.n_variables, 0, self.slots, True,
                                             dense_backend=proxsuite.proxqp.dense.DenseBackend.PrimalDualLDLT)  # fmt: skip
         settings = self.qp.settings
@@ -732,23 +727,21 @@ class _QP:
         n_a = problem.n_accelerations
         # ProxQP keeps its results between solves: its multipliers of the slots are what warm-starts the next.
         multipliers = self.qp.results.z if self._initialised else np.zeros(self.slots + self.n_variables)
-        nonlinear_kernels.choose_rows(evaluation.values, self.screen, self.chosen, multipliers[: self.slots],
-                                      self._wanted)  # fmt: skip
+        nonlinear_kernels.choose_rows(problem.times_s, problem.n_free, problem.row_node, problem.row_interval,
+                                      evaluation.values, evaluation.slopes, self.screen, problem.always_rows,
+                                      self.chosen,
+                                      multipliers[: self.slots], self._wanted, self._distance)  # fmt: skip
         nonlinear_kernels.assemble_rows(
             problem.times_s, problem.n_free, problem.row_node, problem.row_interval, evaluation.slopes, self.chosen,
             accelerations, evaluation.values, problem.slack_of_row, self.constraints, self.lower,
         )  # fmt: skip
         gradient = np.concatenate([cost_gradient, self.slack_gradient])
-        if self.trust is not None:
-            self.variable_lower[:n_a] = accelerations - self.trust
-            self.variable_upper[:n_a] = accelerations + self.trust
         if not self._initialised:
             self.qp.init(self.hessian, gradient, None, None, self.constraints, self.lower, self.upper,
                          self.variable_lower, self.variable_upper)  # fmt: skip
             self._initialised = True
         else:
-            self.qp.update(g=gradient, C=self.constraints, l=self.lower, l_box=self.variable_lower,
-                           u_box=self.variable_upper)  # fmt: skip
+            self.qp.update(g=gradient, C=self.constraints, l=self.lower)
         self.qp.solve()
         info = self.qp.results.info
         iterations = int(info.iter)

@@ -120,7 +120,8 @@ def point_dynamics(m1, m2, l1, gravity, inertia1, inertia2, q, dq, ddq, push_hei
 def horizon_rows(
     m1, m2, l1, gravity, inertia1, inertia2, times, selection, nominal_q, x0, accelerations, q_now, dq_now, servo,
     push_height_m, point_forces, point_tightening_m, row_matrix, row_constant, reach_matrix, reach_constant,
-    capture_low_m, capture_high_m, rest_matrix, rest_tolerance, with_slopes, values, slopes,
+    reach_brake, capture_low_m, capture_high_m, stop_acceleration, stop_matrix, stop_constant, with_slopes, values,
+    slopes,
 ):
     """Every row of the nonlinear MPC's horizon at the plan ``accelerations`` (N n,) from the free state ``x0`` (2 n,),
     as ``values >= 0`` (see :class:`dipmpc.mpc.nonlinear.NonlinearProblem` for their order), and with
@@ -132,10 +133,12 @@ def horizon_rows(
     evaluated at its start and at its end, with its accelerations: the start of the first one at the actual state
     ``(q_now, dq_now)`` with ``servo`` added to the accelerations (its state is given: no slopes there);
     ``point_forces`` (2 N,) is the push (N) expected at each, at ``push_height_m``, and ``point_tightening_m`` (2 N,)
-    how much further inside the CoP rows (the first two) keep. Then node ``k+1``'s reach rows, linear in its
-    coordinates. Last, the final node's capture point inside ``[capture_low_m, capture_high_m]`` (m, relative to the
-    pivot: the CoM plus its velocity over ω = sqrt(g / z_CoM)) and its rates ``rest_matrix @ v`` within
-    ``±rest_tolerance``.
+    how much further inside the CoP rows (the first two) keep. Then the reach rows, linear in the coordinates, halfway
+    through the interval and at node ``k+1``, where a mass moving towards its row's bound at a rate ``k̇`` also needs
+    ``reach_brake k̇²`` of room to stop. Last, the final node's capture point inside ``[capture_low_m, capture_high_m]`` (m, relative to the
+    pivot: the CoM plus its velocity over ω = sqrt(g / z_CoM)). Then the first interval's CoP rows should the push
+    stop now (``stop_matrix @ d + stop_constant``, d at the actual state with no push, the accelerations moved by
+    ``stop_acceleration``: what the same inputs give without the push's generalised forces).
     """
     n = selection.shape[1]
     steps = times.size - 1
@@ -196,18 +199,35 @@ def horizon_rows(
                             for j in range(n):
                                 slopes[row + r, part * n + j] += on_dynamics * selection[i, j]
             row += rows
+        # The reach rows halfway through the interval (from node k: z + v dt/2 + a dt²/8), where a coordinate
+        # that turns back inside the interval peaks, then at its end.
+        dt = times[k + 1] - times[k]
         for r in range(reach_rows):
             value = reach_constant[r]
             for j in range(n):
-                value += reach_matrix[r, j] * z[k + 1, j]
+                value += reach_matrix[r, j] * (z[k, j] + 0.5 * dt * v[k, j] + 0.125 * dt * dt * accelerations[k * n + j])
             values[row + r] = value
             if with_slopes:
                 for j in range(n):
                     slopes[row + r, j] = reach_matrix[r, j]
-                    slopes[row + r, n + j] = 0.0
+                    slopes[row + r, n + j] = 0.5 * dt * reach_matrix[r, j]
+                    slopes[row + r, 2 * n + j] = 0.125 * dt * dt * reach_matrix[r, j]
+        row += reach_rows
+        for r in range(reach_rows):
+            value = reach_constant[r]
+            towards = 0.0
+            for j in range(n):
+                value += reach_matrix[r, j] * z[k + 1, j]
+                towards -= reach_matrix[r, j] * v[k + 1, j]
+            towards = max(towards, 0.0)
+            values[row + r] = value - reach_brake[r] * towards * towards
+            if with_slopes:
+                for j in range(n):
+                    slopes[row + r, j] = reach_matrix[r, j]
+                    slopes[row + r, n + j] = 2.0 * reach_brake[r] * towards * reach_matrix[r, j]
                     slopes[row + r, 2 * n + j] = 0.0
         row += reach_rows
-    # The final capture point and rates.
+    # The final capture point.
     for i in range(4):
         q[i] = nominal_q[i]
         dq[i] = 0.0
@@ -242,17 +262,26 @@ def horizon_rows(
             slopes[row, j], slopes[row, n + j], slopes[row, 2 * n + j] = -q_part, -rate_part, 0.0
             slopes[row + 1, j], slopes[row + 1, n + j], slopes[row + 1, 2 * n + j] = q_part, rate_part, 0.0
     row += 2
-    for r in range(rest_matrix.shape[0]):
-        rate = 0.0
+    for i in range(4):
+        ddq[i] = servo[i] + stop_acceleration[i]
         for j in range(n):
-            rate += rest_matrix[r, j] * v[steps, j]
-        values[row] = rest_tolerance - rate
-        values[row + 1] = rest_tolerance + rate
+            ddq[i] += selection[i, j] * accelerations[j]
+    point_dynamics(m1, m2, l1, gravity, inertia1, inertia2, q_now, dq_now, ddq, push_height_m, 0.0, with_slopes, dynamics,
+                   point_slopes)  # fmt: skip
+    for r in range(stop_matrix.shape[0]):
+        value = stop_constant[r]
+        for c in range(6):
+            value += stop_matrix[r, c] * dynamics[c]
+        values[row + r] = value
         if with_slopes:
-            for j in range(n):
-                slopes[row, j], slopes[row, n + j], slopes[row, 2 * n + j] = 0.0, -rest_matrix[r, j], 0.0
-                slopes[row + 1, j], slopes[row + 1, n + j], slopes[row + 1, 2 * n + j] = 0.0, rest_matrix[r, j], 0.0
-        row += 2
+            for c in range(3 * n):
+                slopes[row + r, c] = 0.0
+            for i in range(4):
+                on_dynamics = 0.0
+                for c in range(6):
+                    on_dynamics += stop_matrix[r, c] * point_slopes[c, 8 + i]
+                for j in range(n):
+                    slopes[row + r, 2 * n + j] += on_dynamics * selection[i, j]
 
 
 @njit(cache=True)
@@ -288,20 +317,39 @@ def assemble_rows(times, n, row_node, row_interval, slopes, chosen, acceleration
 
 
 @njit(cache=True)
-def choose_rows(values, screen, chosen, multipliers, wanted):
-    """Fill the QP's row slots ``chosen`` (m,; -1 empty) with the rows that may bind: those that bound the previous
-    solution (a nonzero multiplier in their slot), then the others whose value is below ``screen``, nearest first, as
-    long as slots remain. A row already in a slot keeps it (so that its multiplier warm-starts the next solve);
-    ``multipliers`` of the slots that change are zeroed. ``wanted`` is a work array of the rows' size."""
+def choose_rows(times, n, row_node, row_interval, values, slopes, screen, always, chosen, multipliers, wanted,
+                distance):
+    """Fill the QP's row slots ``chosen`` (m,; -1 empty) with the rows that may bind: the rows ``always`` (those of
+    what is applied now), those that bound the previous solution (a nonzero multiplier in their slot), then the
+    others nearest to binding while slots remain and their distance is below ``screen``. A row's distance is its
+    value over the sum of its slopes' magnitudes in the plan's accelerations (as :func:`assemble_rows` writes them):
+    how large a change of every acceleration would take it to zero, whatever the row's unit. A row already in a slot
+    keeps it (so that its multiplier warm-starts the next solve); ``multipliers`` of the slots that change are
+    zeroed. ``wanted`` and ``distance`` are work arrays of the rows' size."""
     slots = chosen.size
     wanted[:] = False
     count = 0
+    for row in always[:slots]:
+        wanted[row] = True
+        count += 1
     for slot in range(slots):
-        if chosen[slot] >= 0 and multipliers[slot] != 0.0:
+        if count < slots and chosen[slot] >= 0 and multipliers[slot] != 0.0 and not wanted[chosen[slot]]:
             wanted[chosen[slot]] = True
             count += 1
-    near = np.flatnonzero(values < screen)
-    order = near[np.argsort(values[near])]
+    for row in range(values.size):
+        node = row_node[row]
+        size = 0.0
+        for j in range(node):
+            dt = times[j + 1] - times[j]
+            on_coordinates = dt * (times[node] - times[j] - 0.5 * dt)
+            for i in range(n):
+                size += abs(on_coordinates * slopes[row, i] + dt * slopes[row, n + i])
+        if row_interval[row] >= 0:
+            for i in range(n):
+                size += abs(slopes[row, 2 * n + i])
+        distance[row] = values[row] / max(size, 1e-12)
+    near = np.flatnonzero(distance < screen)
+    order = near[np.argsort(distance[near])]
     for row in order:
         if count >= slots:
             break
