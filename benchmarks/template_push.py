@@ -13,10 +13,11 @@ as one rigid body pushed there; ``com`` at the CoM's height, with the linear inv
 mass pushed at its CoM); or a height above the ground in metres (rigid-body bounds).
 
 ``--mpc`` picks the MPC's configuration (:data:`dipmpc.mpc.CONFIGURATIONS`): ``standing`` (the default, the robot
-loop's: 0.1 s intervals, later rows linearised about standing, pushes expected to stop at once) or
+loop's: 0.1 s intervals, later rows linearised about standing, pushes expected to stop at once),
 ``relinearised`` (0.05 s intervals, the rows relinearised about each tick's first plan and solved again, a detected
 push expected to last 0.1 s from its start, 0.01 kept from the reach ranges' ends), ~4x the solve time
-(``benchmarks/mpc_timing.py --mpc relinearised``).
+(``benchmarks/mpc_timing.py --mpc relinearised``), or ``nonlinear`` (multiple shooting of the exact pendulum by
+real-time SQP, :mod:`dipmpc.mpc.nonlinear`), ~2-3x the solve time (``benchmarks/mpc_timing.py --mpc nonlinear``).
 
 ``--robot-results`` takes the ``results.json`` of ``dipmpc bench push`` and prints, per robot, direction and
 strategy, the bound, the template's optimum and J_max and the robot's J_max side by side (markdown), with the share

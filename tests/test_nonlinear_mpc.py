@@ -11,7 +11,7 @@ import pytest
 from conftest import cached_robot
 
 from dipmpc.limits import planar_limits
-from dipmpc.mpc import CONFIGURATIONS, PLANES, BalanceMPC, PlanarMPC, PlanStatus
+from dipmpc.mpc import CONFIGURATIONS, PLANES, BalanceMPC, ObservedPush, PlanarMPC, PlanStatus
 from dipmpc.mpc import nonlinear_kernels
 from dipmpc.mpc.nonlinear import NonlinearMPC, _Evaluation
 from dipmpc.pendulum import ReconfigurablePendulum, forces_and_reaction
@@ -135,14 +135,44 @@ def test_the_nonlinear_configuration_is_a_drop_in_for_the_planar_and_balance_mpc
         assert planar.solve_time_s > 0.0 and planar.iterations >= 1
 
 
-def test_the_robot_loop_recovers_a_moderate_push_with_the_nonlinear_mpc():
-    """TALOS in MuJoCo under ``full`` with the nonlinear configuration: pushed forward, it neither falls nor steps,
-    leans, and comes back to standing, every command ok and finite."""
+@pytest.mark.parametrize("height_m", [0.5, 1.0], ids=["on-rod-1", "on-rod-2"])
+def test_an_observed_push_at_its_height_and_friction_shape_the_nonlinear_plan(height_m):
+    """BalanceMPC.solve with an ObservedPush: the plan's first inputs are the exact inverse dynamics of what it applies
+    now under the push at the height given (not at the CoM's), and with a friction coefficient every node's horizontal
+    ground reaction stays within it (the plan reports a ``friction`` slack family, zero here)."""
+    robot = cached_robot("talos")
+    mu = 0.3
+    mpc = BalanceMPC.for_robot(robot, "full", friction_coefficient=mu, **CONFIGURATIONS["nonlinear"])
+    state = robot.pendulum_state(robot.q_standing)
+    force_n = 150.0
+    plan = mpc.solve(state, {"sagittal": ObservedPush(force_n, height_m, 0.05)}).sagittal
+    assert set(plan.slack) >= {"cop_now_m", "cop_m", "capture_m", "reach", "friction"}
+    assert plan.status == PlanStatus.OPTIMAL, plan.slack
+    pendulum = mpc.mpcs["sagittal"].pendulum
+    q, dq = state.sagittal.q, state.sagittal.dq
+    push = pendulum.push_forces(q, force_n, height_m)
+    np.testing.assert_allclose(plan.inputs[0], pendulum.inverse_dynamics(q, dq, plan.first_acceleration, push),
+                               atol=1e-6)  # fmt: skip
+    assert not np.allclose(push, pendulum.push_forces(q, force_n, pendulum.com(q)[1]))
+    forces = plan._push[1]
+    for k in range(1, plan.q.shape[0] - 1):
+        horizontal, vertical = pendulum.ground_reaction(plan.q[k], plan.dq[k], plan.ddq[k], forces[2 * k])
+        assert abs(horizontal) <= mu * vertical + 1e-3 * vertical, k
+
+
+# How far (rad) the push must lean the robot: the torque loop's inverse dynamics takes much of it at the ankles itself.
+LEAST_LEAN_RAD = {"torque": 0.002, "position": 0.005}
+
+
+@pytest.mark.parametrize("actuation", ["torque", "position"])
+def test_the_robot_loop_recovers_a_moderate_push_with_the_nonlinear_mpc(actuation):
+    """TALOS in MuJoCo under ``full`` with the nonlinear configuration, in either actuation: pushed forward, it neither
+    falls nor steps, leans, and comes back to standing, every command ok and finite."""
     from dipmpc.controller import BalanceController
     from dipmpc.sim import Simulation
 
     robot = cached_robot("talos")
-    controller = BalanceController(robot, "full", mpc_options=CONFIGURATIONS["nonlinear"])
+    controller = BalanceController(robot, "full", actuation=actuation, mpc_options=CONFIGURATIONS["nonlinear"])
     assert all(isinstance(mpc, NonlinearMPC) for mpc in controller.mpc.mpcs.values())
     simulation = Simulation(robot)
     simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
@@ -163,5 +193,5 @@ def test_the_robot_loop_recovers_a_moderate_push_with_the_nonlinear_mpc():
     assert all(np.all(np.isfinite(c.tau_ff)) and np.all(np.isfinite(c.q_ref)) for c in commands)
     leans = [c.pendulum.sagittal.theta1_rad for c in commands if c.pendulum is not None]
     standing = robot.pendulum_state(robot.q_standing).sagittal.theta1_rad
-    assert max(leans) > standing + 0.005
+    assert max(leans) > standing + LEAST_LEAN_RAD[actuation]
     assert abs(leans[-1] - standing) < 0.01

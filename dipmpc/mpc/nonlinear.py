@@ -50,9 +50,11 @@ _INPUT_ROW_UNIT = 10.0
 _PUSH_STOP_MARGIN_SHARE = 0.8
 # The deceleration (in g) a mass moving towards the end of its range counts on to stop (see build_nonlinear_problem).
 _MASS_BRAKING_G = 0.5
-# Slack families reported by a plan, as for the condensed MPC: the rows of the interval that starts now, the other
-# intervals' point rows, the final capture point, the reach ranges.
-SLACKS = ("cop_now_m", "cop_m", "capture_m", "reach")
+# Slack families reported by a plan, as for the condensed MPC (:data:`dipmpc.mpc.problem.SLACKS`): the rows of the
+# interval that starts now, the other intervals' point rows, the final capture point, the reach ranges, and the
+# friction rows at every point (per unit of weight; they give way through their point's slack).
+SLACKS = ("cop_now_m", "cop_m", "capture_m", "reach", "friction")
+_FRICTION_FAMILY = SLACKS.index("friction")
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,7 @@ class NonlinearProblem:
     slack_of_row: np.ndarray  # (rows,) slack column of each row
     slack_priority: np.ndarray  # (slacks,)
     family_of_row: np.ndarray  # (rows,) index into SLACKS
+    family_scale: np.ndarray  # (families,) a family's unit per its rows' unit
     point_tightening_m: np.ndarray  # (2 N,) CoP kept further inside at each interval's start and end
     row_node: np.ndarray  # (rows,) the node whose state each row depends on
     row_interval: np.ndarray  # (rows,) the interval whose accelerations it depends on directly (-1: none)
@@ -210,9 +213,11 @@ def build_nonlinear_problem(
     r, r_reach = row_matrix.shape[0], reach_matrix.shape[0]
     now_slack, reach_slack, capture_slack = steps, steps + 1, steps + 2
     slack_of_row, family_of_row, row_node, row_interval = [], [], [], []
+    point_family = np.array([_FRICTION_FAMILY if kind == "friction" else 1 for kind in kinds])
     for k in range(steps):
         slack_of_row += [now_slack if k == 0 else k] * r + [k] * r + [reach_slack] * (2 * r_reach)
-        family_of_row += [0 if k == 0 else 1] * r + [1] * r + [3] * (2 * r_reach)
+        start_family = np.where(point_family == 1, 0, point_family) if k == 0 else point_family
+        family_of_row += list(start_family) + list(point_family) + [3] * (2 * r_reach)
         row_node += [k] * r + [k + 1] * r + [k] * r_reach + [k + 1] * r_reach
         row_interval += [k] * (2 * r) + [k] * r_reach + [-1] * r_reach
     slack_of_row += [capture_slack] * 2 + [now_slack] * 2
@@ -225,6 +230,9 @@ def build_nonlinear_problem(
     stop_low, stop_high = cop_low - _PUSH_STOP_MARGIN_SHARE * cop_margin_m, cop_high + _PUSH_STOP_MARGIN_SHARE * cop_margin_m
     stop_matrix = np.array([np.concatenate([tau1, [h, stop_high]]), np.concatenate([-tau1, [-h, -stop_low]])]) / weight_n
     stop_constant = np.array([stop_high, -stop_low])
+    # The friction rows are in the foot's half-length per weight; their family is reported per weight.
+    family_scale = np.ones(len(SLACKS))
+    family_scale[_FRICTION_FAMILY] = 1.0 / half_foot_m
     priority = np.ones(steps + 3)
     # What is applied now gives last (beyond the support the foot tips at once), then the reach.
     priority[now_slack], priority[reach_slack] = 100.0, 10.0
@@ -239,7 +247,7 @@ def build_nonlinear_problem(
         row_constant=row_constant, point_row_kinds=tuple(kinds), reach_matrix=reach_matrix,
         reach_constant=reach_constant, reach_brake=np.array(reach_brakes), capture_low_m=cop_low, capture_high_m=cop_high, hessian=hessian,
         gradient_from_state=gradient_from_state, slack_of_row=np.array(slack_of_row), slack_priority=priority,
-        family_of_row=np.array(family_of_row), point_tightening_m=tightening, row_node=np.array(row_node),
+        family_of_row=np.array(family_of_row), family_scale=family_scale, point_tightening_m=tightening, row_node=np.array(row_node),
         row_interval=np.array(row_interval), stop_matrix=stop_matrix, stop_constant=stop_constant,
         always_rows=np.r_[np.arange(row_matrix.shape[0]), len(slack_of_row) - 2, len(slack_of_row) - 1],
     )  # fmt: skip
@@ -430,7 +438,7 @@ class NonlinearMPC:
         push_duration_s: float | None = None,
         intervals_s=None,
         coarsen_after_s=(0.3, 0.7),
-        friction_coefficient: float | None = 0.7,
+        friction_coefficient: float | None = None,
         least_vertical_share: float = 0.05,
         later_cop_margin_m: float | None = None,
         tightening_time_s: float = 0.3,
@@ -481,16 +489,19 @@ class NonlinearMPC:
     servo_acceleration = PlanarMPC.servo_acceleration
     control = PlanarMPC.control
 
-    def solve(self, q, dq, external_force_n: float = 0.0, servo_acceleration=None,
-              push_ahead_s: float = 0.0) -> NonlinearPlan:
+    def solve(self, q, dq, external_force_n: float = 0.0, servo_acceleration=None, push_ahead_s: float = 0.0,
+              push_height_m: float | None = None) -> NonlinearPlan:
         """Plan from the current pendulum state ``(q, q̇)``; never raises on a bad numeric state (arguments as for
-        :meth:`dipmpc.mpc.PlanarMPC.solve`)."""
+        :meth:`dipmpc.mpc.PlanarMPC.solve`: a push ``external_force_n`` at ``push_height_m`` above the pivot, the
+        CoM's height when ``None``, held at that height over the horizon)."""
         start = time.perf_counter()
         problem = self.problem
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
         if q.shape != (4,) or dq.shape != (4,):
             raise ValueError(f"q and dq must have shapes (4,), got {q.shape} and {dq.shape}")
         force = float(external_force_n) if math.isfinite(external_force_n) else 0.0
+        if push_height_m is not None and not math.isfinite(push_height_m):
+            force, push_height_m = 0.0, None
         servo = np.zeros(4)
         if servo_acceleration is not None:
             servo_acceleration = np.asarray(servo_acceleration, dtype=float)
@@ -500,7 +511,9 @@ class NonlinearMPC:
         previous = self._previous
         if not np.isfinite(x0).all():
             return self._fallback(np.zeros_like(x0), q, dq, servo, PlanStatus.INVALID_STATE, start, 0)
-        height = float(self.pendulum.com(q)[1]) if force else 0.0
+        height = 0.0
+        if force:
+            height = float(self.pendulum.com(q)[1]) if push_height_m is None else float(push_height_m)
         forces = self._point_forces(force, push_ahead_s if force else 0.0)
         # Should the push stop now, the same inputs accelerate the body by -M⁻¹ Q_push more.
         stop = np.zeros(4)
@@ -537,7 +550,7 @@ class NonlinearMPC:
             else:
                 length, trial, trial_merit = 0.0, accelerations.copy(), merit
                 there.values[:] = here.values
-            if length < 1.0 and there.violations()["cop_now_m"] > tolerance:
+            if length < 1.0 and -there.values[problem.always_rows].min() > tolerance:
                 # What is applied now must not stay outside its rows: those of the first interval's start are linear in
                 # its accelerations, so the QP's answer for them meets them.
                 trial[:n_free] = solution[:n_free]
@@ -657,11 +670,11 @@ class _Evaluation:
 
     def largest_violation(self) -> float:
         nonlinear_kernels.family_violations(self.values, self.problem.family_of_row, self._families)
-        return float(self._families.max())
+        return float((self._families * self.problem.family_scale).max())
 
     def violations(self) -> dict[str, float]:
         nonlinear_kernels.family_violations(self.values, self.problem.family_of_row, self._families)
-        return dict(zip(SLACKS, (float(v) for v in self._families)))
+        return dict(zip(SLACKS, (float(v) for v in self._families * self.problem.family_scale)))
 
 
 _SLACK_QUADRATIC = 1e3
