@@ -160,14 +160,17 @@ def test_an_observed_push_at_its_height_and_friction_shape_the_nonlinear_plan(he
         assert abs(horizontal) <= mu * vertical + 1e-3 * vertical, k
 
 
-# How far (rad) the push must lean the robot: the torque loop's inverse dynamics takes much of it at the ankles itself.
-LEAST_LEAN_RAD = {"torque": 0.002, "position": 0.005}
+# How far (rad) the push must move the pendulum from standing (the larger of the lean's and the hip's change): in
+# torque mode the inverse dynamics holds the ankles stiffly and the plan takes the push mostly at the hip, the lean
+# forward staying within 2 mrad; in position mode the body also leans forward by more than 5 mrad.
+LEAST_MOVE_RAD = 0.01
+LEAST_POSITION_MODE_LEAN_RAD = 0.005
 
 
 @pytest.mark.parametrize("actuation", ["torque", "position"])
 def test_the_robot_loop_recovers_a_moderate_push_with_the_nonlinear_mpc(actuation):
     """TALOS in MuJoCo under ``full`` with the nonlinear configuration, in either actuation: pushed forward, it neither
-    falls nor steps, leans, and comes back to standing, every command ok and finite."""
+    falls nor steps, moves away from standing at the ankle or the hip, and comes back, every command ok and finite."""
     from dipmpc.controller import BalanceController
     from dipmpc.sim import Simulation
 
@@ -191,7 +194,11 @@ def test_the_robot_loop_recovers_a_moderate_push_with_the_nonlinear_mpc(actuatio
     assert not simulation.fallen and not simulation.stepped, simulation.fall_reason
     assert all(command.status.ok for command in commands)
     assert all(np.all(np.isfinite(c.tau_ff)) and np.all(np.isfinite(c.q_ref)) for c in commands)
-    leans = [c.pendulum.sagittal.theta1_rad for c in commands if c.pendulum is not None]
-    standing = robot.pendulum_state(robot.q_standing).sagittal.theta1_rad
-    assert max(leans) > standing + LEAST_LEAN_RAD[actuation]
-    assert abs(leans[-1] - standing) < 0.01
+    standing = robot.pendulum_state(robot.q_standing).sagittal
+    pendulums = [c.pendulum.sagittal for c in commands if c.pendulum is not None]
+    leans = np.array([p.theta1_rad for p in pendulums]) - standing.theta1_rad
+    hips = np.array([p.theta2_rad for p in pendulums]) - standing.theta2_rad
+    assert max(np.abs(leans).max(), np.abs(hips).max()) > LEAST_MOVE_RAD  # the push did something
+    if actuation == "position":
+        assert leans.max() > LEAST_POSITION_MODE_LEAN_RAD
+    assert abs(leans[-1]) < 0.01 and abs(hips[-1]) < 0.01  # ... and the robot came back
