@@ -55,6 +55,8 @@ PUSH_DIRECTIONS = {"sagittal": "forward", "frontal": "left"}
 CONTROL_PERIOD_S = 0.01
 STAND_S, PUSH_S, RECOVER_S = 0.2, 0.1, 1.7
 PUSH_FRACTION_OF_ANKLE_BOUND = 0.8
+# The MPC runs every 10th 1 ms tick: at 300 µs a planning tick still fits in the tick with the rest of the loop. The
+# nonlinear configuration's target is its own (median per configuration, µs).
 TARGET = {"backend": "proxsuite-warm", "strategy": "full", "horizon_s": 1.0}
 TARGET_MEDIAN_US = {"standing": 300.0, "nonlinear": 1000.0}
 # The QP back-ends each configuration can use (the nonlinear MPC solves its QPs with ProxQP only).

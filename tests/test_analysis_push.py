@@ -1,4 +1,5 @@
-"""The paper's indicators on a simulated push (issue 9 §3): from the trial's own configurations, arms free and tied."""
+"""The paper's indicators on a simulated push (``docs/analysis.md``): from the trial's own configurations, arms free
+and tied."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from dipmpc.analysis import configuration_indicators, pearson_rho
 from dipmpc.analysis.push import PUSH_ARMS, SAMPLE_PERIOD_S, format_push_table, push_motion, push_row
 from dipmpc.sim import Simulation
 
-# A short protocol (1.6 s simulated per trial); the analysis' own is DESIGN §6's 1 s + 0.1 s + 4 s.
+# A short protocol (1.6 s simulated per trial); the analysis' own is docs/protocol.md's 1 s + 0.1 s + 4 s.
 SETTLE_S, PUSH_S, OBSERVE_S = 0.5, 0.1, 1.0
 IMPULSE_NS = 15.0
 
@@ -60,10 +61,9 @@ def test_tied_arms_stay_at_their_standing_angles_and_free_arms_move(motions):
     # a degree.
     np.testing.assert_array_equal(tied.arm_reference_deviation_rad, 0.0)
     assert tied.arm_reference_motion_deg == 0.0 and 0.0 < tied.arm_motion_deg < 1.0
-    # Free: the controller moves the arms. (Measured, they move less than the tied ones give: what it commands
-    # partly makes up for the servos' give.)
+    # Free: the controller moves the arms, by a few degrees, more than the tied ones give.
     assert free.arm_reference_motion_deg > 0.1 > tied.arm_reference_motion_deg
-    assert 0.0 < free.arm_motion_deg < 1.0
+    assert tied.arm_motion_deg < free.arm_motion_deg < 5.0
 
 
 def test_rows_and_table(motions):
