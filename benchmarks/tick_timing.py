@@ -236,14 +236,17 @@ def stage_times(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) 
         setattr(owner, method, wrapper)
 
     ik = controller.ik
-    stages = [
-        (controller.robot, "pendulum_state", "pendulum state (planning ticks)"),
+    if controller.torque_mode:  # the planning tick maps the pendulum from the inverse dynamics' pass
+        stages = [(controller.dynamics, "pendulum_state", "pendulum state (planning ticks)")]
+    else:
+        stages = [(controller.robot, "pendulum_state", "pendulum state (planning ticks)")]
+    stages += [
         (controller.mpc, "solve", "MPC (both planes)"),
         (controller, "_planned_sub_coms", "plan's sub-CoM targets"),
     ]
     if controller.torque_mode:
         stages += [
-            (controller, "_planned_trunk_targets", "plan's trunk targets"),
+            (controller, "_planned_trunk_motion", "plan's trunk motion"),
             (controller.dynamics, "update", "dynamics state (one pass)"),
             (controller.observer, "update", "external-wrench observer"),
             (ik, "solve", "whole-body IK (reference motion)"),

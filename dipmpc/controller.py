@@ -266,6 +266,9 @@ class BalanceController:
             standing = robot.pendulum_state(robot.q_standing)
             self._standing_com = standing.com_m.copy()
             self._standing_upper_leans = (standing.sagittal.theta2_rad, standing.frontal.theta2_rad)
+            # The tick's targets, written in place by one compiled call (_plan_tick_targets): the QP reads them at
+            # once, within the tick.
+            self._tick_targets = (np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros(robot.model.nv - 6))
             self._rod_inertias = tuple(
                 (robot.pendulum_parameters[plane].inertia1_kgm2, robot.pendulum_parameters[plane].inertia2_kgm2)
                 for plane in PLANES
@@ -452,57 +455,45 @@ class BalanceController:
         self._ticks_since_plan += 1
         plan = self._plan
         positions, _, step_rates, accelerations = self._planned
-        planned, rate, acceleration = positions[now], step_rates[now], accelerations[now]
-        measured = np.array([state.lower_com, state.upper_com])
-        measured_rate = np.array([state.lower_com_velocity, state.upper_com_velocity])
-        stiffness, damping = self.plan_gains
-        relative = (acceleration[1] - acceleration[0] + stiffness * (planned[1] - planned[0] - measured[1] + measured[0])
-                    + damping * (rate[1] - rate[0] - measured_rate[1] + measured_rate[0]))  # fmt: skip
-        com_stiffness, com_damping = self.com_gains
-        com = com_stiffness * (self._standing_com - state.com) - com_damping * state.com_velocity
         if now == 0:
             # The reference motion: the IK moves the reference configuration with the plan (as in position mode),
             # one step over the plan's period.
-            velocities = step_rates[0] + self.tracking_gain_1_s * (planned - measured)
+            measured = np.array([state.lower_com, state.upper_com])
+            velocities = step_rates[0] + self.tracking_gain_1_s * (positions[0] - measured)
             start = self._configuration_ref
             reference = self.ik.solve(start, None, None, velocities[0], velocities[1])
             self._reference_motion = (start[7:].copy(), reference.v_ref[6:].copy())
             self._configuration_ref = reference.q_ref
         joint_start, joint_rates = self._reference_motion
-        trunk_rotation, trunk_rate = self._trunk_target(now)
+        com, relative, trunk_rotation, trunk_rate, posture = self._tick_targets
+        (pitch, pitch_rate, pitch_acceleration), (roll, roll_rate, roll_acceleration) = self._planned_trunk
+        _plan_tick_targets(
+            positions[now], step_rates[now], accelerations[now], state.lower_com, state.upper_com,
+            state.lower_com_velocity, state.upper_com_velocity, state.com, state.com_velocity, self._standing_com,
+            self.plan_gains[0], self.plan_gains[1], self.com_gains[0], self.com_gains[1], float(self._plan_times_s[now]),
+            pitch, pitch_rate, pitch_acceleration, roll, roll_rate, roll_acceleration,
+            self.dynamics.trunk_rotation_reference, joint_start, joint_rates, now * self.tick_s,
+            com, relative, trunk_rotation, trunk_rate, posture,
+        )  # fmt: skip
         momentum = None
         if self.dynamics.weights.momentum > 0.0:
             momentum = self._plan_momentum_rate(state, com, relative, plan)
         targets = DynamicsTargets(
             com_acceleration=com, relative_acceleration=relative, trunk_rotation=trunk_rotation,
-            trunk_angular_velocity=trunk_rate, momentum_rate=momentum,
-            posture_q=joint_start + (now * self.tick_s) * joint_rates, posture_v=joint_rates, **self._external(state),
+            trunk_angular_velocity=trunk_rate, momentum_rate=momentum, posture_q=posture, posture_v=joint_rates,
+            **self._external(state),
         )  # fmt: skip
         return targets, self._configuration_ref
 
     def _planned_trunk_motion(self, plan: Plan) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """The upper rod's lean relative to standing (rad), its rate (rad/s) and acceleration (rad/s²) at the plan's
-        start, sagittal then frontal: the trunk turns with them until the next plan (:meth:`_trunk_target`)."""
+        start, sagittal then frontal: the trunk turns with them until the next plan (:func:`_plan_tick_targets`)."""
         motion = []
         for plane, standing in zip(PLANES, self._standing_upper_leans):
             planar = plan.planes[plane]
             (q0, dq0), a0 = planar.reference(0.0), planar.first_acceleration
             motion.append((float(q0[1] - standing), float(dq0[1]), float(a0[1])))
         return motion[0], motion[1]
-
-    def _trunk_target(self, now: int) -> tuple[np.ndarray, np.ndarray]:
-        """The trunk's target orientation (3 x 3) and angular velocity (3, world axes) ``now`` ticks into the plan:
-        it leans as the plan's upper rod, sagittal leans turning it about y, frontal ones about -x, from its standing
-        orientation."""
-        elapsed = float(self._plan_times_s[now])
-        (pitch0, pitch_rate, pitch_acceleration), (roll0, roll_rate, roll_acceleration) = self._planned_trunk
-        pitch = pitch0 + (pitch_rate + 0.5 * pitch_acceleration * elapsed) * elapsed
-        roll = -(roll0 + (roll_rate + 0.5 * roll_acceleration * elapsed) * elapsed)
-        cp, sp, cr, sr = math.cos(pitch), math.sin(pitch), math.cos(roll), math.sin(roll)
-        # R_y(pitch) R_x(roll).
-        turn = np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
-        angular = np.array([-(roll_rate + roll_acceleration * elapsed), pitch_rate + pitch_acceleration * elapsed, 0.0])
-        return turn @ self.dynamics.trunk_rotation_reference, angular
 
     def _plan_momentum_rate(self, state, com: np.ndarray, relative: np.ndarray, plan: Plan) -> np.ndarray:
         """The centroidal angular momentum's rate the targets imply (3, N m): the two masses' moments about the CoM at
@@ -616,6 +607,49 @@ class BalanceController:
 
 # The inverse map of one plane, compiled for planned_sub_coms: one formula, in dipmpc.mapping.
 _planar_sub_coms = njit(planar_sub_coms)
+
+
+@njit
+def _plan_tick_targets(
+    planned, rate, acceleration, lower, upper, lower_velocity, upper_velocity, com, com_velocity, standing_com,
+    plan_stiffness, plan_damping, com_stiffness, com_damping, elapsed_s, pitch0, pitch_rate, pitch_acceleration, roll0,
+    roll_rate, roll_acceleration, trunk_reference, joint_start, joint_rates, posture_elapsed_s,
+    com_out, relative_out, rotation_out, angular_out, posture_out,
+):  # fmt: skip
+    """The torque QP's targets at one tick of a plan, in place.
+
+    - ``relative_out``: the upper CoM's acceleration relative to the lower one, the plan's (``acceleration``, 2 x 3,
+      at this tick) with a PD pull of the measured relative position and velocity onto the plan's (``planned``,
+      ``rate``);
+    - ``com_out``: the whole CoM's acceleration, a PD pull onto the standing CoM;
+    - ``rotation_out``, ``angular_out``: the trunk's orientation and angular velocity (world axes) ``elapsed_s`` into
+      the plan, leaning as the plan's upper rod from its standing orientation ``trunk_reference``: its sagittal lean
+      ``pitch0 + pitch_rate t + pitch_acceleration t² / 2`` about y, its frontal one (``roll...``) about -x;
+    - ``posture_out``: the joints' reference, ``joint_start + posture_elapsed_s joint_rates``.
+    """
+    for axis in range(3):
+        relative_out[axis] = (
+            acceleration[1, axis] - acceleration[0, axis]
+            + plan_stiffness * (planned[1, axis] - planned[0, axis] - upper[axis] + lower[axis])
+            + plan_damping * (rate[1, axis] - rate[0, axis] - upper_velocity[axis] + lower_velocity[axis])
+        )  # fmt: skip
+        com_out[axis] = com_stiffness * (standing_com[axis] - com[axis]) - com_damping * com_velocity[axis]
+    pitch = pitch0 + (pitch_rate + 0.5 * pitch_acceleration * elapsed_s) * elapsed_s
+    roll = -(roll0 + (roll_rate + 0.5 * roll_acceleration * elapsed_s) * elapsed_s)
+    cp, sp, cr, sr = math.cos(pitch), math.sin(pitch), math.cos(roll), math.sin(roll)
+    # R_y(pitch) R_x(roll), then onto the standing orientation.
+    turn = np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
+    for row in range(3):
+        for column in range(3):
+            value = 0.0
+            for k in range(3):
+                value += turn[row, k] * trunk_reference[k, column]
+            rotation_out[row, column] = value
+    angular_out[0] = -(roll_rate + roll_acceleration * elapsed_s)
+    angular_out[1] = pitch_rate + pitch_acceleration * elapsed_s
+    angular_out[2] = 0.0
+    for joint in range(joint_start.shape[0]):
+        posture_out[joint] = joint_start[joint] + posture_elapsed_s * joint_rates[joint]
 
 
 @njit
