@@ -126,6 +126,14 @@ def ankle_hip_bound_ns(geometry: PushGeometry, duration_s: float = 0.1) -> float
     return _impulse_ns(g, g.hip_torque_max_nm * (1.0 - math.exp(-g.omega_1_s * spin_up_s)) ** 2, duration_s)
 
 
+def static_push_limit_n(geometry: PushGeometry) -> float:
+    """Largest steady horizontal force (N) the body bears without moving its CoM: ``m g δ / h``, the ground's moment
+    at the support's edge against the push's at its height ``h`` above the ground (:attr:`PushGeometry.push_arm_m`).
+    Leaning into the push, away from the edge, bears more."""
+    g = geometry
+    return g.mass_kg * g.gravity_m_s2 * g.edge_distance_m / g.push_arm_m
+
+
 def _impulse_ns(geometry: PushGeometry, flywheel_nm: float, duration_s: float) -> float:
     g = geometry
     push_factor = 1.0 - math.exp(-g.omega_1_s * duration_s)

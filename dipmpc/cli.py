@@ -267,7 +267,10 @@ def _add_push(subparsers) -> None:
         "push", help="push a simulated robot once under a balance controller and report how it recovered"
     )
     parser.add_argument("robot", help="configured robot name, robot config (.toml) or URDF path")
-    parser.add_argument("--impulse", type=float, required=True, metavar="J", help="impulse of the push (N s)")
+    size = parser.add_mutually_exclusive_group(required=True)
+    size.add_argument("--impulse", type=float, metavar="J", help="impulse of the push (N s), over --duration")
+    size.add_argument("--force", type=float, metavar="N",
+                      help="a steady force (N) held for the whole observation window (--observe) instead")  # fmt: skip
     parser.add_argument(
         "--direction", type=_push_direction, default="forward",
         help="forward, backward, left, right, or degrees from +x toward +y (default: forward)",
@@ -297,6 +300,14 @@ def _command_push(args) -> int:
         raise DipmpcError(f"--viz-wait must be a non-negative number of seconds, got {args.viz_wait:g}")
     if args.viz_wait and not args.viz:
         raise DipmpcError("--viz-wait needs --viz")
+    impulse_ns, duration_s, observe_s = args.impulse, args.duration, args.observe
+    if args.force is not None:
+        if not (math.isfinite(args.force) and args.force >= 0.0):
+            raise DipmpcError(f"--force must be a non-negative force in N, got {args.force:g}")
+        if not (math.isfinite(args.observe) and args.observe > 0.0):
+            raise DipmpcError(f"--force holds the force for the observation window: --observe must be > 0 s, "
+                              f"got {args.observe:g}")  # fmt: skip
+        impulse_ns, duration_s, observe_s = args.force * args.observe, args.observe, 0.0
     robot = load_robot(args.robot)
     share, joint = robot.standing_torque_share()
     if share >= STANDING_TORQUE_WARNING:
@@ -304,8 +315,8 @@ def _command_push(args) -> int:
               "saturate its torques", file=sys.stderr if args.json else sys.stdout)  # fmt: skip
     try:
         return push_command(
-            robot, args.strategy, args.impulse, args.direction, args.duration, args.arms_tied,
-            settle_s=args.settle, observe_s=args.observe, as_json=args.json, plot_path=args.plot, html_path=args.html,
+            robot, args.strategy, impulse_ns, args.direction, duration_s, args.arms_tied,
+            settle_s=args.settle, observe_s=observe_s, as_json=args.json, plot_path=args.plot, html_path=args.html,
             viz=args.viz, viz_wait_s=args.viz_wait, actuation=args.actuation,
         )  # fmt: skip
     except KeyboardInterrupt:
@@ -367,7 +378,9 @@ def _add_bench(subparsers) -> None:
     push.add_argument("--strategies", nargs="+", choices=list(STRATEGY_CELLS), default=list(STRATEGY_CELLS),
                       metavar="STRATEGY", help=f"some of {', '.join(STRATEGY_CELLS)} (default: all)")  # fmt: skip
     _add_actuation(push)
-    push.add_argument("--duration", type=float, default=DEFAULT_PUSH_DURATION_S, help="push duration (s)")
+    push.add_argument("--durations", "--duration", nargs="+", type=float, default=[DEFAULT_PUSH_DURATION_S],
+                      metavar="S", help=f"push durations (s), a table each (default: {DEFAULT_PUSH_DURATION_S:g}); "
+                      "with several, each goes into a folder of --out named after it, e.g. 1s")  # fmt: skip
     push.add_argument("--resolution", type=float, default=DEFAULT_RESOLUTION_NS, help="bisection resolution (N s)")
     push.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, help="standing before the push (s)")
     push.add_argument("--observe", type=float, default=DEFAULT_OBSERVE_S, help="watching after the push (s)")
@@ -383,21 +396,29 @@ def _command_bench_push(args) -> int:
 
     from .bench.push_recovery import run_push_benchmark
 
-    try:
-        results = run_push_benchmark(
-            args.robots, args.directions, args.strategies, args.duration, args.out, workers=args.workers,
-            scheduler=args.scheduler, resolution_ns=args.resolution, settle_s=args.settle, observe_s=args.observe,
-            actuation=args.actuation,
-        )  # fmt: skip
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: the finished trials are journaled in {args.out}; rerun the same command to resume",
-              file=sys.stderr)  # fmt: skip
-        return 130
-    print(Path(args.out, "results.md").read_text())
-    timing = results["timing"]
-    print(f"{timing['trials_run']} trials run and {timing['trials_journaled']} taken from the journal on "
-          f"{timing['where']} in {timing['wall_time_s']:.0f} s; wrote results.json, results.md and j_max.png "
-          f"into {args.out}")  # fmt: skip
+    for duration_s in args.durations:
+        if not (math.isfinite(duration_s) and duration_s > 0.0):
+            raise DipmpcError(f"--durations must be positive durations in seconds, got {duration_s:g}")
+    if len(set(args.durations)) != len(args.durations):
+        raise DipmpcError(f"--durations repeats a duration: {' '.join(f'{d:g}' for d in args.durations)}")
+    for duration_s in args.durations:
+        out_dir = args.out if len(args.durations) == 1 else str(Path(args.out, f"{duration_s:g}s"))
+        try:
+            results = run_push_benchmark(
+                args.robots, args.directions, args.strategies, duration_s, out_dir, workers=args.workers,
+                scheduler=args.scheduler, resolution_ns=args.resolution, settle_s=args.settle,
+                observe_s=args.observe, actuation=args.actuation,
+            )  # fmt: skip
+        except KeyboardInterrupt:
+            print(f"\ninterrupted: the finished trials are journaled in {out_dir}; rerun the same command to "
+                  "resume", file=sys.stderr)  # fmt: skip
+            return 130
+        print(f"pushes of {duration_s:g} s:")
+        print(Path(out_dir, "results.md").read_text())
+        timing = results["timing"]
+        print(f"{timing['trials_run']} trials run and {timing['trials_journaled']} taken from the journal on "
+              f"{timing['where']} in {timing['wall_time_s']:.0f} s; wrote results.json, results.md and j_max.png "
+              f"into {out_dir}")  # fmt: skip
     return 0
 
 

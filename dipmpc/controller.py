@@ -41,6 +41,7 @@ from .wholebody import (
     SoleContacts,
     WholeBodyIK,
 )
+from .wholebody.dynamics import GRAVITY_M_S2
 
 STRATEGIES = ("pd", "com", "ankle", "hip", "full")
 # The strategies the MPC plans for; ``com`` and ``pd`` have no plan.
@@ -99,7 +100,8 @@ class Command:
         configuration_ref: The whole reference configuration (nq) the IK reached, base included.
         compute_time_s: Wall time of the tick.
         external_force_n: The external force on the body the observer estimates (3, N, world axes; zero when none is
-            seen or in position mode), and ``external_height_m`` the height of its line of action above the CoM.
+            seen or in position mode), ``external_height_m`` the height of its line of action above the CoM, and
+            ``observer_bandwidth_hz`` the cut-off of the observer's filter (0 without one: position mode, ``pd``).
     """
 
     q_ref: np.ndarray
@@ -113,6 +115,7 @@ class Command:
     compute_time_s: float = 0.0
     external_force_n: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
     external_height_m: float = 0.0
+    observer_bandwidth_hz: float = 0.0
 
     @property
     def pendulum(self) -> PendulumState | None:
@@ -265,6 +268,20 @@ class BalanceController:
             self.observer = ExternalWrenchObserver(robot.total_mass_kg, self.tick_s, **(observer_options or {}))
             standing = robot.pendulum_state(robot.q_standing)
             self._standing_com = standing.com_m.copy()
+            self._com_target = self._standing_com.copy()
+            # How far (m) the whole CoM may lean from standing: along x inside the support with a margin, along y
+            # part of the way to either sole's centre.
+            corners = robot.support_polygon(robot.q_standing)
+            soles = robot.sole_placements(robot.q_standing)
+            forward = 1.0 - self.lean_margin_share
+            sideways = sorted(self.lateral_lean_share * (sole.translation[1] - self._standing_com[1]) for sole in soles)
+            self._lean_range_m = (
+                (forward * (corners[:, 0].min() - self._standing_com[0]),
+                 forward * (corners[:, 0].max() - self._standing_com[0])),
+                (sideways[0], sideways[1]),
+            )  # fmt: skip
+            # The standing CoM's height (m) above the soles, to put the observed push's height above the ground.
+            self._standing_com_height_m = float(self._standing_com[2] - np.mean([s.translation[2] for s in soles]))
             self._standing_upper_leans = (standing.sagittal.theta2_rad, standing.frontal.theta2_rad)
             # The tick's targets, written in place by one compiled call (_plan_tick_targets): the QP reads them at
             # once, within the tick.
@@ -415,6 +432,7 @@ class BalanceController:
             self._hold.q_ref, joint_v_ref, tau, _balancing_status(plan_status, None, result.status), pendulum,
             self._plan, self._hold.configuration, time.perf_counter() - start,
             observer.force_n.copy() if pushing else np.zeros(3), observer.push_height_above_com_m(),
+            observer.bandwidth_hz,
         )  # fmt: skip
 
     def _com_targets(self, state) -> DynamicsTargets:
@@ -422,6 +440,28 @@ class BalanceController:
         stiffness, damping = self.com_gains
         acceleration = stiffness * (self._standing_com - state.com) - damping * state.com_velocity
         return DynamicsTargets(com_acceleration=acceleration, **self._external(state))
+
+    def _com_target_now(self) -> np.ndarray:
+        """The whole CoM's target (3, m): the standing CoM, or under a push that lasts (seen for longer than
+        ``lasting_after_s``) the static lean that balances it, reached over ``lean_in_s``.
+
+        At rest under a horizontal force ``F`` at height ``h`` above the soles, the ground's moment vanishes about a
+        CoP under the standing CoM when the CoM sits ``h F / (m g)`` from it against the force. The lean is bounded
+        to keep the CoM inside the support (``lean_margin_share``).
+        """
+        target = self._com_target
+        target[:] = self._standing_com
+        observer = self.observer
+        lasting_s = observer.push_age_s - self.lasting_after_s
+        if not observer.pushing or lasting_s <= 0.0:
+            return target
+        share = min(1.0, lasting_s / self.lean_in_s)
+        height_m = self._standing_com_height_m + observer.push_height_above_com_m()
+        weight_n = self.robot.total_mass_kg * GRAVITY_M_S2
+        for axis, (low, high) in enumerate(self._lean_range_m):
+            lean = -observer.force_n[axis] * height_m / weight_n
+            target[axis] += share * min(max(lean, low), high)
+        return target
 
     def _external(self, state) -> dict:
         """The observed push for the QP's dynamics, as keyword arguments of :class:`DynamicsTargets`."""
@@ -436,7 +476,11 @@ class BalanceController:
         plane's ankle point."""
         height_m = state.com[2] + self.observer.push_height_above_com_m()
         force = self.observer.force_n
-        ahead_s = 0.0 if self.push_duration_s is None else max(0.0, self.push_duration_s - self.observer.push_age_s)
+        age_s = self.observer.push_age_s
+        if age_s > self.lasting_after_s:
+            ahead_s = math.inf  # a push that has outlasted an impulse is held over the whole horizon
+        else:
+            ahead_s = 0.0 if self.push_duration_s is None else max(0.0, self.push_duration_s - age_s)
         return {
             plane: ObservedPush(float(force[axis]), float(height_m - pendulum.plane(plane).ankle_vertical_m), ahead_s)
             for axis, plane in enumerate(PLANES)
@@ -469,7 +513,7 @@ class BalanceController:
         (pitch, pitch_rate, pitch_acceleration), (roll, roll_rate, roll_acceleration) = self._planned_trunk
         _plan_tick_targets(
             positions[now], step_rates[now], accelerations[now], state.lower_com, state.upper_com,
-            state.lower_com_velocity, state.upper_com_velocity, state.com, state.com_velocity, self._standing_com,
+            state.lower_com_velocity, state.upper_com_velocity, state.com, state.com_velocity, self._com_target_now(),
             self.plan_gains[0], self.plan_gains[1], self.com_gains[0], self.com_gains[1], float(self._plan_times_s[now]),
             pitch, pitch_rate, pitch_acceleration, roll, roll_rate, roll_acceleration,
             self.dynamics.trunk_rotation_reference, joint_start, joint_rates, now * self.tick_s,
@@ -539,6 +583,17 @@ class BalanceController:
     # Torque mode: how long (s) a push the observer sees is expected to last from its start, for the MPC; ``None``:
     # every push is expected to stop now (the plan is redone each period from the push then observed).
     push_duration_s: float | None = 0.1
+    # Torque mode: a push seen for longer than this (s) is taken as one that lasts. The MPC then plans with it held
+    # over its whole horizon, and the whole CoM's target moves, over ``lean_in_s`` (s), from standing to the static
+    # lean that balances the push with the CoP where it stands (:meth:`_com_target`), as a person leans into a
+    # steady push: the CoP keeps its margin to the support's edge instead of spending it.
+    lasting_after_s = 0.2
+    lean_in_s = 0.3
+    # The lean's target stays this share of the distance from the standing CoM to the support's toe or heel edge
+    # away from it; sideways it goes at most this share of the way to a sole's centre, so that the other sole keeps
+    # a part of the weight (a sole that carries little slides under the push's horizontal force).
+    lean_margin_share = 0.2
+    lateral_lean_share = 0.25
 
     def _hold_unloaded_feet(self, q, v, joint_q_ref, joint_v_ref, left_share: float) -> None:
         """Blend the references of a lightly loaded leg towards those that keep its foot at its anchor.

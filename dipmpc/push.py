@@ -160,12 +160,14 @@ class PushResult:
         return self.impulse_ns / self.duration_s
 
     def as_dict(self) -> dict:
-        """The result as JSON-ready values, without the log."""
-        return {
+        """The result as JSON-ready values, without the log; with the push's force (N)."""
+        values = {
             name: list(value) if isinstance(value, tuple) else value
             for name, value in self.__dict__.items()
             if name != "log"
         }
+        values["force_n"] = self.force_n
+        return values
 
 
 class _Extremes:

@@ -205,6 +205,6 @@ def test_the_observer_sees_a_steady_push_within_ten_percent_in_a_fifth_of_a_seco
 
 def test_the_observer_sees_no_push_when_nothing_pushes():
     robot = cached_robot("talos")
-    estimates, _, simulation = run_observed(robot, 2.0)
+    estimates, _, simulation = run_observed(robot, 10.0)
     assert not simulation.fallen
     assert max(np.hypot(f[0], f[1]) for f, _, _ in estimates[50:]) < 5.0
