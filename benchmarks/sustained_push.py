@@ -13,8 +13,14 @@ largest force survived, the CoM's mean displacement against the force over the h
 point's actual height) as a share of that lean. ``com`` (the torque QP holding the standing CoM) does not lean
 by design; the MPC strategies lean into a push that lasts.
 
+MuJoCo's friction is a soft constraint: under a steady horizontal force a sole creeps at a rate in proportion to
+it (G1 under 38 N: 2.2 mm/s), and the protocol's 5 mm step rule would count seconds of that creep as a step. The
+trials here run MuJoCo's no-slip post-solver (``--noslip-iterations``, :class:`dipmpc.sim.ModelOptions`), which
+removes the creep and leaves a foot pushed beyond its friction free to slide; ``--noslip-iterations 0`` measures
+without it.
+
     python benchmarks/sustained_push.py [--robots talos g1] [--directions forward backward left right]
-        [--strategies full com] [--workers 2] [--json docs/sustained_push.json]
+        [--strategies full com] [--noslip-iterations 5] [--workers 2] [--json docs/sustained_push.json]
 """
 
 from __future__ import annotations
@@ -33,16 +39,26 @@ from dipmpc.atomic import write_json_atomic
 from dipmpc.bench.push_recovery import default_workers
 from dipmpc.bounds import direction_plane, push_geometry, static_push_limit_n
 from dipmpc.push import DEFAULT_SETTLE_S, direction_degrees, run_push
+from dipmpc.sim import ModelOptions, Simulation
 
 TARGET_FORCE_SHARE = 0.8
 LEAN_WINDOW_S = 0.5
 _robots: dict[str, dipmpc.Humanoid] = {}
+_simulations: dict[tuple[str, int], Simulation] = {}
 
 
 def _robot(name: str) -> dipmpc.Humanoid:
     if name not in _robots:
         _robots[name] = dipmpc.load_robot(name)
     return _robots[name]
+
+
+def _simulation(name: str, noslip_iterations: int) -> Simulation:
+    """A worker's simulation of robot ``name``, built once (each trial resets it)."""
+    key = (name, noslip_iterations)
+    if key not in _simulations:
+        _simulations[key] = Simulation(_robot(name), options=ModelOptions(noslip_iterations=noslip_iterations))
+    return _simulations[key]
 
 
 def static_limit_n(robot: dipmpc.Humanoid, direction: str) -> float:
@@ -52,7 +68,7 @@ def static_limit_n(robot: dipmpc.Humanoid, direction: str) -> float:
 
 
 def steady_trial(name: str, strategy: str, direction: str, force_n: float, hold_s: float, release_s: float,
-                 settle_s: float) -> dict:  # fmt: skip
+                 settle_s: float, noslip_iterations: int) -> dict:  # fmt: skip
     """One trial: survived?, and the CoM's mean displacement against the force over the hold's last
     ``LEAN_WINDOW_S`` beside the static lean ``F h / (m g)`` (m)."""
     robot = _robot(name)
@@ -69,7 +85,7 @@ def steady_trial(name: str, strategy: str, direction: str, force_n: float, hold_
             heights.append(tick.push_point_m[2])
 
     result = run_push(robot, strategy, force_n * hold_s, direction, hold_s, settle_s=settle_s, observe_s=release_s,
-                      on_tick=on_tick)  # fmt: skip
+                      simulation=_simulation(name, noslip_iterations), on_tick=on_tick)  # fmt: skip
     row = {"force_n": force_n, "survived": result.survived, "failure": result.failure}
     if during and before:
         displacement = -float(along @ (np.mean(during, axis=0) - np.mean(before, axis=0)))
@@ -85,8 +101,8 @@ def bisect_cell(pool, name, strategy, direction, limit_n, args, progress) -> dic
     trials = []
 
     def run(force_n: float) -> bool:
-        row = pool.submit(steady_trial, name, strategy, direction, force_n, args.hold, args.release,
-                          args.settle).result()  # fmt: skip
+        row = pool.submit(steady_trial, name, strategy, direction, force_n, args.hold, args.release, args.settle,
+                          args.noslip_iterations).result()  # fmt: skip
         trials.append(row)
         progress.update(1)
         return row["survived"]
@@ -113,6 +129,8 @@ def main(argv=None) -> int:
     parser.add_argument("--hold", type=float, default=3.0, help="how long the force is held (s)")
     parser.add_argument("--release", type=float, default=1.0, help="watching after the force stops (s)")
     parser.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, help="standing before the push (s)")
+    parser.add_argument("--noslip-iterations", type=int, default=5,
+                        help="MuJoCo's no-slip post-solver iterations (0: none; see above)")  # fmt: skip
     parser.add_argument("--workers", type=int, default=default_workers())
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args(argv)
@@ -127,7 +145,8 @@ def main(argv=None) -> int:
         with ThreadPoolExecutor(max_workers=args.workers) as cells_pool:
             futures = [cells_pool.submit(bisect_cell, pool, r, s, d, limits[r, d], args, progress) for r, s, d in cells]
             rows = [future.result() for future in futures]
-    print(f"\nSteady push at the torso held {args.hold:g} s, then {args.release:g} s released; static limit m g δ / h")
+    print(f"\nSteady push at the torso held {args.hold:g} s, then {args.release:g} s released (MuJoCo no-slip "
+          f"iterations {args.noslip_iterations}); static limit m g δ / h")  # fmt: skip
     print(f"{'robot':8} {'direction':9} {'strategy':8} {'limit N':>8} {'largest N':>9} {'ratio':>6} "
           f"{'lean@0.8':>8} {'lean@max':>8}  first failure")  # fmt: skip
     for row in rows:
@@ -144,6 +163,7 @@ def main(argv=None) -> int:
     if args.json:
         write_json_atomic(args.json, {"command": " ".join(["python", "benchmarks/sustained_push.py", *sys.argv[1:]]),
                                       "hold_s": args.hold, "release_s": args.release, "settle_s": args.settle,
+                                      "noslip_iterations": args.noslip_iterations,
                                       "target_force_share": TARGET_FORCE_SHARE, "rows": rows, "wall_time_s": wall_s})
     return 0
 

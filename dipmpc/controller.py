@@ -590,10 +590,11 @@ class BalanceController:
     lasting_after_s = 0.2
     lean_in_s = 0.3
     # The lean's target stays this share of the distance from the standing CoM to the support's toe or heel edge
-    # away from it; sideways it goes at most this share of the way to a sole's centre, so that the other sole keeps
-    # a part of the weight (a sole that carries little slides under the push's horizontal force).
+    # away from it. Sideways it goes at most ``lateral_lean_share`` of the way to a sole's centre: by default not at
+    # all, for the feet are far apart and leaning the weight onto one of them costs more than it gives (measured
+    # under steady pushes: TALOS bears 0.89 of its static limit sideways without the lean, 0.75 with half of it).
     lean_margin_share = 0.2
-    lateral_lean_share = 0.25
+    lateral_lean_share = 0.0
 
     def _hold_unloaded_feet(self, q, v, joint_q_ref, joint_v_ref, left_share: float) -> None:
         """Blend the references of a lightly loaded leg towards those that keep its foot at its anchor.

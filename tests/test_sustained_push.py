@@ -16,6 +16,7 @@ from dipmpc import cli
 from dipmpc.bounds import ankle_bound_ns, push_geometry, static_push_limit_n
 from dipmpc.controller import BalanceController
 from dipmpc.push import run_push
+from dipmpc.sim import ModelOptions, Simulation
 
 
 def test_the_static_limit_is_a_long_pushs_ankle_bound_and_m_g_delta_over_h():
@@ -47,11 +48,15 @@ def test_a_push_seen_longer_than_an_impulse_is_planned_as_one_that_goes_on():
     height_m = controller._standing_com_height_m + observer.push_height_above_com_m()
     lean = controller._com_target_now()[0] - controller._standing_com[0]
     assert lean == pytest.approx(-20.0 * height_m / (robot.total_mass_kg * 9.81))
-    # A push larger than the support allows leans to the range's end, not beyond the soles.
-    observer.force_n[:] = (0.0, 1e4, 0.0)
+    # A push larger than the support allows leans to the range's end, short of the heel.
+    observer.force_n[:] = (1e4, 0.0, 0.0)
     target = controller._com_target_now()
-    assert target[1] == pytest.approx(controller._standing_com[1] + controller._lean_range_m[1][0])
-    assert min(s.translation[1] for s in robot.sole_placements(robot.q_standing)) < target[1]
+    assert target[0] == pytest.approx(controller._standing_com[0] + controller._lean_range_m[0][0])
+    heel_m = robot.support_polygon(robot.q_standing)[:, 0].min()
+    assert heel_m < target[0] < controller._standing_com[0] - 0.5 * (controller._standing_com[0] - heel_m)
+    # Sideways the CoM stays over the middle of the feet by default (``lateral_lean_share``).
+    observer.force_n[:] = (0.0, 40.0, 0.0)
+    assert controller._com_target_now()[1] == controller._standing_com[1]
 
 
 def com_under_a_steady_push(robot, strategy, force_n, hold_s=2.0, release_s=1.5):
@@ -135,3 +140,17 @@ def test_bench_push_durations_give_a_table_per_duration(tmp_path, monkeypatch, c
     assert calls == [(0.3, "one")]
     assert cli.main(["bench", "push", "--robots", "g1", "--durations", "1", "1"]) == 2
     assert "repeats a duration" in capsys.readouterr().err
+
+
+def test_the_no_slip_solver_stops_a_steadily_pushed_sole_creeping():
+    robot = cached_robot("g1")
+    slides = {}
+    for iterations in (0, 5):
+        simulation = Simulation(robot, options=ModelOptions(noslip_iterations=iterations))
+        assert simulation.model.opt.noslip_iterations == iterations
+        result = run_push(robot, "com", 38.0, "left", 1.0, settle_s=0.3, observe_s=0.0, simulation=simulation)
+        slides[iterations] = result.max_foot_slide_m
+    # MuJoCo's soft friction lets a sole under a steady tenth of its friction creep by millimetres a second.
+    assert slides[0] > 1e-3 and slides[5] < 0.2e-3
+    with pytest.raises(ValueError, match="noslip_iterations"):
+        ModelOptions(noslip_iterations=-1)

@@ -82,6 +82,10 @@ class ModelOptions:
         limb_density_kg_m3: Density that sizes the capsules of bodies without readable collision geometry.
         contact_time_constant_s: Time constant of the ground contacts (s, MuJoCo ``solref[0]``, damping ratio 1),
             see the module docstring; MuJoCo raises it to two time steps if smaller.
+        noslip_iterations: Iterations of MuJoCo's no-slip post-solver (``option.noslip_iterations``; 0: none, as
+            MuJoCo's default). A sole under a steady horizontal force creeps at a rate in proportion to that force
+            without it (G1 under 38 N, a tenth of its friction: 2.2 mm/s, a "step" of 5 mm in under 3 s), and stays
+            within 0.3 mm over 3 s with 5 iterations; a foot pushed beyond its friction still slides.
     """
 
     joint_armature_kgm2: float = 0.01
@@ -89,6 +93,7 @@ class ModelOptions:
     sole_box_height_m: float = 0.02
     limb_density_kg_m3: float = 1000.0
     contact_time_constant_s: float = 0.004
+    noslip_iterations: int = 0
 
     def __post_init__(self) -> None:
         for name in ("ground_friction", "sole_box_height_m", "limb_density_kg_m3", "contact_time_constant_s"):
@@ -97,6 +102,8 @@ class ModelOptions:
                 raise ValueError(f"ModelOptions.{name} must be a positive finite number, got {value!r}")
         if not (math.isfinite(self.joint_armature_kgm2) and self.joint_armature_kgm2 >= 0.0):
             raise ValueError(f"ModelOptions.joint_armature_kgm2 must be >= 0 (kg m^2), got {self.joint_armature_kgm2!r}")
+        if not (isinstance(self.noslip_iterations, int) and self.noslip_iterations >= 0):
+            raise ValueError(f"ModelOptions.noslip_iterations must be a whole number >= 0, got {self.noslip_iterations!r}")
 
 
 @dataclass(frozen=True)
@@ -218,6 +225,7 @@ class _Builder:
         robot, model, spec = self.robot, self.model, self.spec
         spec.option.timestep = timestep_s
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        spec.option.noslip_iterations = self.options.noslip_iterations
         spec.worldbody.add_geom(
             name=GROUND_GEOM_NAME, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0],
             **{**self._contact_attributes(), "contype": _GROUND_CONTYPE, "conaffinity": _GROUND_CONAFFINITY},
