@@ -41,7 +41,11 @@ from dipmpc.bounds import direction_plane, push_geometry, static_push_limit_n
 from dipmpc.push import DEFAULT_SETTLE_S, direction_degrees, run_push
 from dipmpc.sim import ModelOptions, Simulation
 
+# Targets of the MPC strategies: the largest force survived at least this share of the static limit, and at rest
+# under that share of it the CoM within this share of the static lean.
 TARGET_FORCE_SHARE = 0.8
+LEAN_TOLERANCE = 0.15
+MPC_STRATEGIES = ("ankle", "hip", "full")
 LEAN_WINDOW_S = 0.5
 _robots: dict[str, dipmpc.Humanoid] = {}
 _simulations: dict[tuple[str, int], Simulation] = {}
@@ -95,6 +99,52 @@ def steady_trial(name: str, strategy: str, direction: str, force_n: float, hold_
     return row
 
 
+def showcase_trace(name: str, strategy: str, direction: str, force_n: float, hold_s: float, release_s: float,
+                   settle_s: float, noslip_iterations: int) -> dict:  # fmt: skip
+    """One trial's CoM and CoP along the push (m, from the CoM before it), the force the controller's observer
+    estimates and the applied one (N, along the push), every 10 ms."""
+    robot = _robot(name)
+    radians = math.radians(direction_degrees(direction))
+    along = np.array([math.cos(radians), math.sin(radians)])
+    rows = []
+
+    def on_tick(tick) -> None:
+        if round(tick.time_s * 1000) % 10 == 0:
+            cop = np.nan if tick.cop_m is None else float(along @ np.asarray(tick.cop_m)[:2])
+            rows.append((tick.time_s, float(along @ robot.com(tick.q)[:2]), cop,
+                         float(along @ tick.command.external_force_n[:2]), float(along @ tick.push_force_n[:2])))
+
+    run_push(robot, strategy, force_n * hold_s, direction, hold_s, settle_s=settle_s, observe_s=release_s,
+             simulation=_simulation(name, noslip_iterations), on_tick=on_tick)  # fmt: skip
+    time_s, com, cop, estimate, applied = (np.array(column) for column in zip(*rows))
+    start = com[np.searchsorted(time_s, settle_s) - 1]
+    return {"time_s": time_s.tolist(), "com_m": (com - start).tolist(), "cop_m": (cop - start).tolist(),
+            "estimated_force_n": estimate.tolist(), "applied_force_n": applied.tolist()}  # fmt: skip
+
+
+def plot_showcase(traces: dict, name: str, direction: str, force_n: float, static_lean_m: float, path: str) -> None:
+    """CoM and CoP along the push under each strategy, with the static lean, above the force and its estimate."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(8, 5.5), layout="constrained")
+    motion, force = figure.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+    for (strategy, trace), color in zip(traces.items(), ("tab:blue", "tab:orange", "tab:green")):
+        motion.plot(trace["time_s"], 1e3 * np.array(trace["com_m"]), color=color, label=f"{strategy}: CoM")
+        motion.plot(trace["time_s"], 1e3 * np.array(trace["cop_m"]), color=color, alpha=0.5, linestyle=":",
+                    label=f"{strategy}: CoP")  # fmt: skip
+        force.plot(trace["time_s"], trace["estimated_force_n"], color=color, label=f"{strategy}: observer")
+    first = next(iter(traces.values()))
+    force.plot(first["time_s"], first["applied_force_n"], color="black", linewidth=0.8, label="applied")
+    motion.axhline(-1e3 * static_lean_m, color="gray", linestyle="--", linewidth=0.8, label="static lean")
+    motion.set_ylabel("along the push (mm)")
+    motion.set_title(f"{name}, {force_n:.0f} N held at the torso, pushed {direction}")
+    motion.legend(fontsize=7, ncols=2)
+    force.set_ylabel("force (N)")
+    force.set_xlabel("time (s)")
+    force.legend(fontsize=7)
+    figure.savefig(path, dpi=110)
+
+
 def bisect_cell(pool, name, strategy, direction, limit_n, args, progress) -> dict:
     """Largest force survived by bisection in ``[0, 1.5 limit]`` to ``2.5 %`` of the limit, starting at the target
     force; every trial kept."""
@@ -133,6 +183,8 @@ def main(argv=None) -> int:
                         help="MuJoCo's no-slip post-solver iterations (0: none; see above)")  # fmt: skip
     parser.add_argument("--workers", type=int, default=default_workers())
     parser.add_argument("--json", help="write the results here")
+    parser.add_argument("--plot", metavar="PNG", help="also plot one trial per strategy: the first robot pushed in "
+                        "the first direction with 0.8 of its static limit")  # fmt: skip
     args = parser.parse_args(argv)
     for direction in args.directions:
         direction_plane(direction)  # a clear error for a bad direction before any trial runs
@@ -152,11 +204,33 @@ def main(argv=None) -> int:
     for row in rows:
         def share(trial):
             value = None if trial is None else trial.get("lean_share")
-            return "-" if value is None else f"{value:.2f}"
+            return "-" if value is None else f"{value if abs(value) >= 0.005 else 0.0:.2f}"
 
         print(f"{row['robot']:8} {row['direction']:9} {row['strategy']:8} {row['static_limit_n']:8.1f} "
               f"{row['largest_force_n']:9.1f} {row['ratio']:6.2f} {share(row['at_target']):>8} "
               f"{share(row['at_largest']):>8}  {row['first_failure'] or ''}")  # fmt: skip
+    missed = []
+    for row in (row for row in rows if row["strategy"] in MPC_STRATEGIES):
+        cell = f"{row['robot']} {row['direction']} {row['strategy']}"
+        if row["ratio"] < TARGET_FORCE_SHARE:
+            missed.append(f"{cell}: bears {row['ratio']:.2f} of the static limit (target {TARGET_FORCE_SHARE})")
+        lean = row["at_target"].get("lean_share")
+        if lean is None or abs(lean - 1.0) > LEAN_TOLERANCE:
+            shown = "-" if lean is None else f"{lean if abs(lean) >= 0.005 else 0.0:.2f}"
+            missed.append(f"{cell}: leans {shown} of the static lean under {TARGET_FORCE_SHARE} of the limit "
+                          f"(target 1 ± {LEAN_TOLERANCE})")  # fmt: skip
+    print("targets met" if not missed else "targets missed:\n  " + "\n  ".join(missed))
+    if args.plot:
+        name, direction = args.robots[0], args.directions[0]
+        force_n = TARGET_FORCE_SHARE * limits[name, direction]
+        robot = _robot(name)
+        soles_m = np.mean([sole.translation[2] for sole in robot.sole_placements(robot.q_standing)])
+        height_m = float(robot.push_point(robot.q_standing)[2] - soles_m)
+        static_lean_m = force_n * height_m / (robot.total_mass_kg * 9.81)
+        traces = {strategy: showcase_trace(name, strategy, direction, force_n, args.hold, args.release, args.settle,
+                                           args.noslip_iterations) for strategy in args.strategies}  # fmt: skip
+        plot_showcase(traces, name, direction, force_n, static_lean_m, args.plot)
+        print(f"plotted {args.plot}")
     wall_s = time.perf_counter() - start
     print(f"lean@: the CoM's displacement against the force at rest under it, as a share of the static lean "
           f"F h / (m g); {wall_s:.0f} s")  # fmt: skip
@@ -164,7 +238,8 @@ def main(argv=None) -> int:
         write_json_atomic(args.json, {"command": " ".join(["python", "benchmarks/sustained_push.py", *sys.argv[1:]]),
                                       "hold_s": args.hold, "release_s": args.release, "settle_s": args.settle,
                                       "noslip_iterations": args.noslip_iterations,
-                                      "target_force_share": TARGET_FORCE_SHARE, "rows": rows, "wall_time_s": wall_s})
+                                      "target_force_share": TARGET_FORCE_SHARE, "lean_tolerance": LEAN_TOLERANCE,
+                                      "targets_missed": missed, "rows": rows, "wall_time_s": wall_s})
     return 0
 
 

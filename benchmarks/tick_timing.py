@@ -20,7 +20,9 @@ BLAS runs single-threaded, as in a real-time loop (on a loaded two-core machine 
 calls by a scheduler slice, ~4 ms); set ``OPENBLAS_NUM_THREADS`` to measure otherwise.
 
 Targets, talos: MPC-tick median <= 1 ms, mean tick <= 300 µs, controller + simulation >= 3x real time; the torque /
-position ratio of mean ticks <= 1.0 for every robot.
+position ratio of mean ticks <= 1.0 for every robot. The deadline over all ticks, planning ones included, for every
+robot: p99 <= 1.5x the median tick, mean tick <= 12x the yardstick; the table also gives the max and the shares of
+ticks over 1 ms and 2 ms.
 
     python benchmarks/tick_timing.py [--robots talos g1] [--actuation both] [--runs 3] [--json FILE] [--stages]
 
@@ -56,6 +58,10 @@ PUSH_FRACTION_OF_ANKLE_BOUND = 0.5
 TARGETS = {"talos": {"median_us": 1000.0, "mean_tick_us": 300.0, "real_time_factor": 3.0}}
 # The torque QP takes over the position mode's IK, acceleration QP and inverse dynamics: it must not cost more.
 TORQUE_OVER_POSITION_TARGET = 1.0
+# A robot loop's deadline: the worst ticks matter. Over all ticks, planning ones included: p99 within this multiple
+# of the median, and a mean tick within this multiple of the yardstick (every robot).
+DEADLINE_TARGETS = {"p99_over_median": 1.5, "mean_over_yardstick": 12.0}
+DEADLINES_US = (1000.0, 2000.0)
 
 
 def yardstick_us(robot: dipmpc.Humanoid, calls: int = 2000) -> float:
@@ -112,7 +118,12 @@ def run_once(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) -> 
 
 def summarise(run: dict) -> dict:
     mpc_us, other_us = run["step_s"][run["planned"]] * 1e6, run["step_s"][~run["planned"]] * 1e6
+    all_us = run["step_s"] * 1e6
     return {
+        "all_median_us": float(np.median(all_us)),
+        "all_p99_us": float(np.percentile(all_us, 99)),
+        "all_max_us": float(np.max(all_us)),
+        **{f"share_over_{deadline:.0f}_us": float(np.mean(all_us > deadline)) for deadline in DEADLINES_US},
         "median_us": float(np.median(mpc_us)),
         "p99_us": float(np.percentile(mpc_us, 99)),
         "other_median_us": float(np.median(other_us)),
@@ -168,6 +179,9 @@ def main(argv=None) -> int:
             row[key] = float(np.median(values))
             row[f"{key}_range"] = [float(min(values)), float(max(values))]
         row["mean_tick_over_yardstick"] = float(np.median([s["mean_tick_us"] / s["yardstick_us"] for s in summaries]))
+        row["p99_over_median"] = float(np.median([s["all_p99_us"] / s["all_median_us"] for s in summaries]))
+        for key in ("all_median_us", "all_p99_us", "all_max_us"):
+            row[f"{key[:-3]}_over_yardstick"] = float(np.median([s[key] / s["yardstick_us"] for s in summaries]))
         row["targets"] = TARGETS.get(name)
         rows.append(row)
     ratios = {}
@@ -185,6 +199,7 @@ def main(argv=None) -> int:
         runs_text = ", ".join(f"{r:.2f}" for r in ratio["runs"])
         print(f"{name}: torque / position mean tick {ratio['median']:.2f} (runs: {runs_text}); target <= "
               f"{TORQUE_OVER_POSITION_TARGET:g} -> {'holds' if holds else 'MISSED'}")  # fmt: skip
+    print_deadlines(rows)
     if args.stages:
         print_stages(rows)
     for row in rows:
@@ -282,6 +297,27 @@ def stage_times(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) 
     return {stage: {"calls": len(calls), "median_us": float(np.median(calls) * 1e6) if calls else 0.0,
                     "per_tick_us": float(np.sum(calls) / ticks * 1e6)}
             for stage, calls in times.items()}  # fmt: skip
+
+
+def print_deadlines(rows) -> None:
+    """Every tick, planning ones included: the distribution, the shares over the deadlines, and each figure as a
+    multiple of the yardstick; then the deadline targets, each ratio from the same runs."""
+    print("\nAll ticks, planning ones included (µs, median of runs; x: multiple of the yardstick in the same runs)")
+    over = "  ".join(f"{'> ' + f'{d / 1000:g} ms':>8}" for d in DEADLINES_US)
+    print(f"{'robot':<6} {'actuation':<9} {'median':>14} {'p99':>14} {'max':>15} {over}  {'p99/median':>10}")
+    for row in rows:
+        shares = "  ".join(f"{100 * row[f'share_over_{d:.0f}_us']:>7.1f}%" for d in DEADLINES_US)
+        print(f"{row['robot']:<6} {row['actuation']:<9} "
+              f"{row['all_median_us']:>6.0f} ({row['all_median_over_yardstick']:>4.0f}x) "
+              f"{row['all_p99_us']:>6.0f} ({row['all_p99_over_yardstick']:>4.0f}x) "
+              f"{row['all_max_us']:>6.0f} ({row['all_max_over_yardstick']:>5.0f}x) {shares}  "
+              f"{row['p99_over_median']:>10.2f}")  # fmt: skip
+    for row in rows:
+        for label, value, limit in (("p99 / median tick", row["p99_over_median"], DEADLINE_TARGETS["p99_over_median"]),
+                                    ("mean tick / yardstick", row["mean_tick_over_yardstick"],
+                                     DEADLINE_TARGETS["mean_over_yardstick"])):  # fmt: skip
+            print(f"target {row['robot']} {row['actuation']} {label} <= {limit:g}: {value:.2f} -> "
+                  f"{'holds' if value <= limit else 'MISSED'}")  # fmt: skip
 
 
 def print_stages(rows) -> None:

@@ -585,7 +585,7 @@ class BalanceController:
     push_duration_s: float | None = 0.1
     # Torque mode: a push seen for longer than this (s) is taken as one that lasts. The MPC then plans with it held
     # over its whole horizon, and the whole CoM's target moves, over ``lean_in_s`` (s), from standing to the static
-    # lean that balances the push with the CoP where it stands (:meth:`_com_target`), as a person leans into a
+    # lean that balances the push with the CoP where it stands (:meth:`_com_target_now`), as a person leans into a
     # steady push: the CoP keeps its margin to the support's edge instead of spending it.
     lasting_after_s = 0.2
     lean_in_s = 0.3

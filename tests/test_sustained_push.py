@@ -154,3 +154,30 @@ def test_the_no_slip_solver_stops_a_steadily_pushed_sole_creeping():
     assert slides[0] > 1e-3 and slides[5] < 0.2e-3
     with pytest.raises(ValueError, match="noslip_iterations"):
         ModelOptions(noslip_iterations=-1)
+
+
+def test_the_steady_push_bisection_finds_the_largest_force_to_its_resolution(benchmarks_importable):
+    import types
+
+    import sustained_push
+    from tqdm import tqdm
+
+    class Pool:  # runs the trial function on a threshold instead of a simulation
+        def __init__(self, threshold_n):
+            self.threshold_n, self.forces = threshold_n, []
+
+        def submit(self, function, name, strategy, direction, force_n, *rest):
+            self.forces.append(force_n)
+            row = {"force_n": force_n, "survived": force_n <= self.threshold_n, "failure": None,
+                   "lean_share": 0.9}  # fmt: skip
+            return types.SimpleNamespace(result=lambda: row)
+
+    args = types.SimpleNamespace(hold=3.0, release=1.0, settle=1.0, noslip_iterations=5)
+    for threshold in (10.0, 75.0, 93.0, 140.0):
+        pool = Pool(threshold)
+        row = sustained_push.bisect_cell(pool, "g1", "full", "forward", 100.0, args, tqdm(disable=True))
+        assert pool.forces[0] == pytest.approx(80.0)  # the target force first
+        assert row["largest_force_n"] <= threshold < row["largest_force_n"] + 2.5 + 1e-9 or threshold >= 150.0
+        assert row["ratio"] == pytest.approx(row["largest_force_n"] / 100.0)
+        assert row["at_target"]["force_n"] == pytest.approx(80.0)
+        assert all(t["survived"] == (t["force_n"] <= threshold) for t in row["trials"])
