@@ -455,7 +455,7 @@ class BalanceController:
         lasting_s = observer.push_age_s - self.lasting_after_s
         if not observer.pushing or lasting_s <= 0.0:
             return target
-        share = min(1.0, lasting_s / self.lean_in_s)
+        share = min(1.0, lasting_s / self.lean_in_s) if self.lean_in_s > 0.0 else 1.0
         height_m = self._standing_com_height_m + observer.push_height_above_com_m()
         weight_n = self.robot.total_mass_kg * GRAVITY_M_S2
         for axis, (low, high) in enumerate(self._lean_range_m):

@@ -48,6 +48,11 @@ def test_a_push_seen_longer_than_an_impulse_is_planned_as_one_that_goes_on():
     height_m = controller._standing_com_height_m + observer.push_height_above_com_m()
     lean = controller._com_target_now()[0] - controller._standing_com[0]
     assert lean == pytest.approx(-20.0 * height_m / (robot.total_mass_kg * 9.81))
+    # Halfway through the lean-in, half the lean; with no lean-in time, all of it at once.
+    observer.push_age_s = controller.lasting_after_s + 0.5 * controller.lean_in_s
+    assert controller._com_target_now()[0] - controller._standing_com[0] == pytest.approx(0.5 * lean)
+    controller.lean_in_s = 0.0
+    assert controller._com_target_now()[0] - controller._standing_com[0] == pytest.approx(lean)
     # A push larger than the support allows leans to the range's end, short of the heel.
     observer.force_n[:] = (1e4, 0.0, 0.0)
     target = controller._com_target_now()
