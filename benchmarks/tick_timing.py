@@ -47,6 +47,7 @@ import dipmpc  # noqa: E402
 from dipmpc.atomic import write_json_atomic  # noqa: E402
 from dipmpc.bounds import ankle_bound_ns, push_geometry  # noqa: E402
 from dipmpc.controller import ACTUATIONS, BalanceController  # noqa: E402
+from dipmpc.planning import PLANNING  # noqa: E402
 from dipmpc.sim import Simulation  # noqa: E402
 
 TICK_S = 1e-3
@@ -78,17 +79,25 @@ def yardstick_us(robot: dipmpc.Humanoid, calls: int = 2000) -> float:
     return best * 1e6
 
 
-def controller_for(robot: dipmpc.Humanoid, actuation: str) -> BalanceController:
-    return BalanceController(robot, "full", tick_s=TICK_S, mpc_every=MPC_EVERY, actuation=actuation)
+def controller_for(robot: dipmpc.Humanoid, actuation: str, planning: str = "inline") -> BalanceController:
+    return BalanceController(robot, "full", tick_s=TICK_S, mpc_every=MPC_EVERY, actuation=actuation,
+                             planning=planning)  # fmt: skip
 
 
 def push_force_n(robot: dipmpc.Humanoid) -> float:
     return PUSH_FRACTION_OF_ANKLE_BOUND * ankle_bound_ns(push_geometry(robot, "forward"), PUSH_S) / PUSH_S
 
 
-def run_once(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) -> dict:
-    """One stand-push-recover run; per-tick times in seconds and whether the robot stood it."""
-    controller = controller_for(robot, actuation)
+def run_once(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str, planning: str = "inline",
+             paced: bool = False) -> dict:  # fmt: skip
+    """One stand-push-recover run; per-tick times in seconds and whether the robot stood it. ``paced``: each tick
+    starts a tick period after the one before, as in a robot loop (else as soon as the last simulation step ends)."""
+    with controller_for(robot, actuation, planning) as controller:
+        return _run(controller, simulation, paced)
+
+
+def _run(controller: BalanceController, simulation: Simulation, paced: bool) -> dict:
+    robot = controller.robot
     simulation.reset()
     simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
     force_n = push_force_n(robot)
@@ -99,6 +108,8 @@ def run_once(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) -> 
     plan = None
     loop_start = time.perf_counter()
     for tick in range(ticks):
+        if paced:
+            _wait_until(loop_start + tick * TICK_S)
         if tick == push_tick:
             simulation.push(np.array([force_n, 0.0, 0.0]), PUSH_S)
         start = time.perf_counter()
@@ -114,6 +125,16 @@ def run_once(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) -> 
         "step_s": step_s, "sim_s": sim_s, "planned": planned, "wall_s": wall_s, "simulated_s": ticks * TICK_S,
         "fell": simulation.fallen, "stepped": simulation.stepped, "impulse_ns": force_n * PUSH_S,
     }  # fmt: skip
+
+
+def _wait_until(deadline: float) -> None:
+    """Sleep to within ~0.2 ms of ``deadline`` (``time.perf_counter`` s), then spin: a sleep alone wakes up to a
+    scheduler slice late."""
+    left_s = deadline - time.perf_counter()
+    if left_s > 3e-4:
+        time.sleep(left_s - 2e-4)
+    while time.perf_counter() < deadline:
+        pass
 
 
 def summarise(run: dict) -> dict:
@@ -144,36 +165,46 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=3, help="runs per robot and actuation (interleaved)")
     parser.add_argument("--warmup", type=int, default=1, help="uncounted runs per robot and actuation first")
     parser.add_argument("--json", type=Path, help="write one row per robot and actuation to this JSON file")
+    parser.add_argument("--planning", choices=(*PLANNING, "both"), default="both",
+                        help="where the MPC runs: within the tick (inline), in a worker process (background), or "
+                             "both taking turns (default)")  # fmt: skip
+    parser.add_argument("--paced", action="store_true",
+                        help="start each tick a tick period after the last, as a robot loop does (default: as soon "
+                             "as the simulation step ends, for the real-time factor)")  # fmt: skip
     parser.add_argument("--stages", action="store_true",
                         help="after the timed runs, one instrumented run per robot and actuation timing each stage")
     args = parser.parse_args(argv)
     actuations = ACTUATIONS if args.actuation == "both" else (args.actuation,)
+    plannings = PLANNING if args.planning == "both" else (args.planning,)
     robots = {name: dipmpc.load_robot(name) for name in args.robots}
     simulations = {name: Simulation(robot, TICK_S) for name, robot in robots.items()}
-    keys = [(name, actuation) for name in robots for actuation in actuations]
+    keys = [(name, actuation, planning) for name in robots for actuation in actuations for planning in plannings]
     runs = {key: [] for key in keys}
     warmup = {key: [] for key in keys}
     for _ in range(args.warmup):
-        for name, actuation in keys:
-            warmup[name, actuation].append(_real_time_factor(run_once(robots[name], simulations[name], actuation)))
-    for (name, actuation), factors in warmup.items():
+        for key in keys:
+            name, actuation, planning = key
+            run = run_once(robots[name], simulations[name], actuation, planning, args.paced)
+            warmup[key].append(_real_time_factor(run))
+    for (name, actuation, planning), factors in warmup.items():
         if factors:
-            print(f"{name} {actuation}: warm-up run(s), not counted: {', '.join(f'{f:.2f}' for f in factors)}x "
-                  "real time", file=sys.stderr)  # fmt: skip
+            print(f"{name} {actuation} {planning}: warm-up run(s), not counted: "
+                  f"{', '.join(f'{f:.2f}' for f in factors)}x real time", file=sys.stderr)  # fmt: skip
     for repeat in range(args.runs):
-        for name, actuation in keys:
-            run = run_once(robots[name], simulations[name], actuation)
+        for key in keys:
+            name, actuation, planning = key
+            run = run_once(robots[name], simulations[name], actuation, planning, args.paced)
             run["yardstick_us"] = yardstick_us(robots[name])
-            runs[name, actuation].append(run)
+            runs[key].append(run)
         print(f"run {repeat + 1}/{args.runs} done", file=sys.stderr)
     rows = []
-    for (name, actuation), robot_runs in runs.items():
+    for (name, actuation, planning), robot_runs in runs.items():
         summaries = [summarise(run) for run in robot_runs]
-        row = {"robot": name, "actuation": actuation, "strategy": "full", "tick_s": TICK_S, "mpc_every": MPC_EVERY,
-               "impulse_ns": robot_runs[0]["impulse_ns"], "runs": len(summaries),
-               "survived": all(not (run["fell"] or run["stepped"]) for run in robot_runs),
+        row = {"robot": name, "actuation": actuation, "planning": planning, "paced": args.paced, "strategy": "full",
+               "tick_s": TICK_S, "mpc_every": MPC_EVERY, "impulse_ns": robot_runs[0]["impulse_ns"],
+               "runs": len(summaries), "survived": all(not (run["fell"] or run["stepped"]) for run in robot_runs),
                "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
-               "warmup_real_time_factor": warmup[name, actuation]}  # fmt: skip
+               "warmup_real_time_factor": warmup[name, actuation, planning]}  # fmt: skip
         for key in summaries[0]:
             values = [summary[key] for summary in summaries]
             row[key] = float(np.median(values))
@@ -187,12 +218,14 @@ def main(argv=None) -> int:
     ratios = {}
     if len(actuations) == 2:
         for name in robots:
-            pairs = zip(runs[name, "torque"], runs[name, "position"])
-            per_run = [float(np.mean(t["step_s"]) / np.mean(p["step_s"])) for t, p in pairs]
-            ratios[name] = {"median": float(np.median(per_run)), "runs": per_run}
+            for planning in plannings:
+                pairs = zip(runs[name, "torque", planning], runs[name, "position", planning])
+                per_run = [float(np.mean(t["step_s"]) / np.mean(p["step_s"])) for t, p in pairs]
+                ratios[f"{name} {planning}"] = {"median": float(np.median(per_run)), "runs": per_run}
     if args.stages:
         for row in rows:
-            row["stages"] = stage_times(robots[row["robot"]], simulations[row["robot"]], row["actuation"])
+            if row["planning"] == "inline":
+                row["stages"] = stage_times(robots[row["robot"]], simulations[row["robot"]], row["actuation"])
     print_table(rows)
     for name, ratio in ratios.items():
         holds = ratio["median"] <= TORQUE_OVER_POSITION_TARGET
@@ -206,7 +239,7 @@ def main(argv=None) -> int:
         if not row["survived"]:
             print(f"{row['robot']} {row['actuation']} fell or stepped in a run: its ticks include holding ones")
         targets = row["targets"]
-        if targets:
+        if targets and row["planning"] == "inline":
             checks = [
                 ("MPC-tick median", row["median_us"], f"<= {targets['median_us']:.0f} µs",
                  row["median_us"] <= targets["median_us"]),
@@ -216,7 +249,7 @@ def main(argv=None) -> int:
                  row["real_time_factor"] >= targets["real_time_factor"]),
             ]  # fmt: skip
             for label, value, target, holds in checks:
-                print(f"target {row['robot']} {row['actuation']} {label} {target}: {value:.1f} -> "
+                print(f"target {row['robot']} {row['actuation']} inline {label} {target}: {value:.1f} -> "
                       f"{'holds' if holds else 'MISSED'}")  # fmt: skip
     print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, "
           f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']})")  # fmt: skip
@@ -235,7 +268,7 @@ def stage_times(robot: dipmpc.Humanoid, simulation: Simulation, actuation: str) 
 
     The stages are wrapped on the instances (a fraction of a µs each), so this run is not the timed ones above.
     """
-    controller = controller_for(robot, actuation)
+    controller = controller_for(robot, actuation)  # inline: the MPC's stages run in this process
     times: dict[str, list[float]] = {}
 
     def timed(owner, method: str, stage: str) -> None:
@@ -304,19 +337,20 @@ def print_deadlines(rows) -> None:
     multiple of the yardstick; then the deadline targets, each ratio from the same runs."""
     print("\nAll ticks, planning ones included (µs, median of runs; x: multiple of the yardstick in the same runs)")
     over = "  ".join(f"{'> ' + f'{d / 1000:g} ms':>8}" for d in DEADLINES_US)
-    print(f"{'robot':<6} {'actuation':<9} {'median':>14} {'p99':>14} {'max':>15} {over}  {'p99/median':>10}")
+    print(f"{'robot':<6} {'actuation':<9} {'planning':<10} {'median':>14} {'p99':>14} {'max':>15} {over}  "
+          f"{'p99/median':>10} {'mean/yard':>9}")  # fmt: skip
     for row in rows:
         shares = "  ".join(f"{100 * row[f'share_over_{d:.0f}_us']:>7.1f}%" for d in DEADLINES_US)
-        print(f"{row['robot']:<6} {row['actuation']:<9} "
+        print(f"{row['robot']:<6} {row['actuation']:<9} {row['planning']:<10} "
               f"{row['all_median_us']:>6.0f} ({row['all_median_over_yardstick']:>4.0f}x) "
               f"{row['all_p99_us']:>6.0f} ({row['all_p99_over_yardstick']:>4.0f}x) "
               f"{row['all_max_us']:>6.0f} ({row['all_max_over_yardstick']:>5.0f}x) {shares}  "
-              f"{row['p99_over_median']:>10.2f}")  # fmt: skip
+              f"{row['p99_over_median']:>10.2f} {row['mean_tick_over_yardstick']:>9.1f}")  # fmt: skip
     for row in rows:
         for label, value, limit in (("p99 / median tick", row["p99_over_median"], DEADLINE_TARGETS["p99_over_median"]),
                                     ("mean tick / yardstick", row["mean_tick_over_yardstick"],
                                      DEADLINE_TARGETS["mean_over_yardstick"])):  # fmt: skip
-            print(f"target {row['robot']} {row['actuation']} {label} <= {limit:g}: {value:.2f} -> "
+            print(f"target {row['robot']} {row['actuation']} {row['planning']} {label} <= {limit:g}: {value:.2f} -> "
                   f"{'holds' if value <= limit else 'MISSED'}")  # fmt: skip
 
 
@@ -332,7 +366,7 @@ def print_stages(rows) -> None:
 def print_table(rows) -> None:
     print(f"\nBalanceController('full') at {1 / TICK_S:.0f} Hz, MPC every {MPC_EVERY} ticks; µs, median of runs "
           "[range]; yardstick: Pinocchio computeAllTerms in the same runs")  # fmt: skip
-    print(f"{'robot':<6} {'actuation':<9} {'MPC tick median':>20} {'MPC tick p99':>20} {'other tick median':>18} "
+    print(f"{'robot':<6} {'actuation':<9} {'planning':<10} {'MPC tick median':>20} {'MPC tick p99':>20} {'other tick median':>18} "
           f"{'mean tick':>18} {'sim step':>9} {'x real time':>16} {'yardstick':>10} {'mean/yard':>10}")  # fmt: skip
 
     def cell(row, key, digits=0):
@@ -340,7 +374,7 @@ def print_table(rows) -> None:
         return f"{row[key]:.{digits}f} [{low:.{digits}f}-{high:.{digits}f}]"
 
     for row in rows:
-        print(f"{row['robot']:<6} {row['actuation']:<9} {cell(row, 'median_us'):>20} {cell(row, 'p99_us'):>20} "
+        print(f"{row['robot']:<6} {row['actuation']:<9} {row['planning']:<10} {cell(row, 'median_us'):>20} {cell(row, 'p99_us'):>20} "
               f"{cell(row, 'other_median_us'):>18} {cell(row, 'mean_tick_us'):>18} {row['mean_sim_step_us']:>9.0f} "
               f"{cell(row, 'real_time_factor', 2):>16} {row['yardstick_us']:>10.1f} "
               f"{row['mean_tick_over_yardstick']:>10.1f}")  # fmt: skip

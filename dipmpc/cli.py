@@ -378,6 +378,9 @@ def _add_bench(subparsers) -> None:
     push.add_argument("--strategies", nargs="+", choices=list(STRATEGY_CELLS), default=list(STRATEGY_CELLS),
                       metavar="STRATEGY", help=f"some of {', '.join(STRATEGY_CELLS)} (default: all)")  # fmt: skip
     _add_actuation(push)
+    push.add_argument("--planning", choices=("inline", "background"), default="inline",
+                      help="where each trial's controller runs its MPC: within the tick (default) or in a worker "
+                           "process beside it, its plans taken a few ticks late, as in a robot loop")  # fmt: skip
     push.add_argument("--durations", "--duration", nargs="+", type=float, default=[DEFAULT_PUSH_DURATION_S],
                       metavar="S", help=f"push durations (s), a table each (default: {DEFAULT_PUSH_DURATION_S:g}); "
                       "with several, each goes into a folder of --out named after it, e.g. 1s")  # fmt: skip
@@ -407,7 +410,7 @@ def _command_bench_push(args) -> int:
             results = run_push_benchmark(
                 args.robots, args.directions, args.strategies, duration_s, out_dir, workers=args.workers,
                 scheduler=args.scheduler, resolution_ns=args.resolution, settle_s=args.settle,
-                observe_s=args.observe, actuation=args.actuation,
+                observe_s=args.observe, actuation=args.actuation, planning=args.planning,
             )  # fmt: skip
         except KeyboardInterrupt:
             print(f"\ninterrupted: the finished trials are journaled in {out_dir}; rerun the same command to "

@@ -21,9 +21,11 @@ numeric state: it holds a safe command and says so in the status.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -33,6 +35,7 @@ from .humanoid import Humanoid
 from .jit import njit
 from .mapping import PendulumState, planar_sub_coms
 from .mpc import PLANES, BalanceMPC, ObservedPush, Plan, PlanStatus
+from .planning import PLANNING, BackgroundPlanner, InlinePlanner, PlanCodec, PlannerStopped, pack_plan, unpack_plan
 from .wholebody import (
     DynamicsStatus,
     DynamicsTargets,
@@ -102,6 +105,8 @@ class Command:
         external_force_n: The external force on the body the observer estimates (3, N, world axes; zero when none is
             seen or in position mode), ``external_height_m`` the height of its line of action above the CoM, and
             ``observer_bandwidth_hz`` the cut-off of the observer's filter (0 without one: position mode, ``pd``).
+        plan_age_s: How long ago (s) the measured state that :attr:`plan` was made from was, at this tick: from 0
+            to ``(mpc_every - 1)`` ticks planning inline, ``plan_latency_ticks`` more in the background.
     """
 
     q_ref: np.ndarray
@@ -116,6 +121,7 @@ class Command:
     external_force_n: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
     external_height_m: float = 0.0
     observer_bandwidth_hz: float = 0.0
+    plan_age_s: float = 0.0
 
     @property
     def pendulum(self) -> PendulumState | None:
@@ -161,6 +167,61 @@ class _Hold:
     configuration: np.ndarray = field(default=None)
 
 
+@dataclass
+class _Planned:
+    """A plan and what the ticks that use it take from it, indexed by the ticks since the state it was made from
+    (see :meth:`BalanceController._make_plan`)."""
+
+    plan: Plan
+    sub_coms: tuple[np.ndarray, ...]  # positions, steps, rates, accelerations (see _planned_sub_coms)
+    trunk: tuple | None = None  # torque mode: the upper rod's motion (see _planned_trunk_motion)
+    reference_motion: tuple[np.ndarray, np.ndarray] | None = None  # torque mode: the posture's start and rates
+    configuration_ref: np.ndarray | None = None  # torque mode: the IK's reference configuration after its step
+    pendulum: PendulumState | None = None  # the state planned from (planning inline: the tick may report it)
+
+
+class _PlanCodec(PlanCodec):
+    """How the controller's plan requests and answers cross to and from its background planner
+    (:mod:`dipmpc.planning`): a request is the measured ``q, v`` and the observed push; an answer a :class:`_Planned`
+    without what both processes hold (the MPC's problems, the pendulum state)."""
+
+    def __init__(self, controller: "BalanceController"):
+        model = controller.robot.model
+        self._nq, self._nv = model.nq, model.nv
+        self.request_size = 6 + model.nq + model.nv
+        self._mpcs = controller.mpc.mpcs
+
+    def write_request(self, arguments, floats) -> None:
+        q, v, push, _ = arguments  # the pendulum: the worker maps it itself
+        floats[0] = push is not None
+        if push is not None:
+            floats[1:4], floats[4], floats[5] = push
+        floats[6:6 + self._nq] = q
+        floats[6 + self._nq:] = v
+
+    def read_request(self, floats) -> tuple:
+        push = (floats[1:4].copy(), float(floats[4]), float(floats[5])) if floats[0] else None
+        return floats[6:6 + self._nq].copy(), floats[6 + self._nq:].copy(), push, None
+
+    def pack(self, planned: _Planned, arrays) -> tuple:
+        put = arrays.put
+        reference = None
+        if planned.reference_motion is not None:
+            reference = (put(planned.reference_motion[0]), put(planned.reference_motion[1]),
+                         put(planned.configuration_ref))  # fmt: skip
+        return (pack_plan(planned.plan, self._mpcs, arrays), tuple(put(a) for a in planned.sub_coms), planned.trunk,
+                reference)  # fmt: skip
+
+    def unpack(self, packed: tuple, arrays) -> _Planned:
+        plan, sub_coms, trunk, reference = packed
+        get = arrays.get
+        planned = _Planned(unpack_plan(plan, self._mpcs, Plan, arrays), tuple(get(i) for i in sub_coms), trunk)
+        if reference is not None:
+            planned.reference_motion = (get(reference[0]), get(reference[1]))
+            planned.configuration_ref = get(reference[2])
+        return planned
+
+
 def default_actuation(robot: Humanoid) -> str:
     """``"torque"`` for a robot whose every joint has a torque limit in its URDF (its joints take torques, as TALOS's
     and G1's do in MuJoCo), else ``"position"``."""
@@ -194,6 +255,13 @@ class BalanceController:
             (:meth:`WholeBodyIK.foot_hold`); 0 turns that off.
         observer_options: Torque mode: passed to :class:`~dipmpc.wholebody.ExternalWrenchObserver`
             (``bandwidth_hz``, ``threshold_n``).
+        planning: Where the MPC runs (:mod:`dipmpc.planning`): ``"inline"``, within the tick that asks for a plan
+            (every ``mpc_every``-th tick then takes several times the others), or ``"background"``, in a worker
+            process forked from this one, the plan taken ``plan_latency_ticks`` ticks after its request and used
+            shifted to its age. Call :meth:`close` (or use the controller as a context manager) to end the worker
+            before the controller is garbage-collected.
+        plan_latency_ticks: Background planning: how many ticks (1 to ``mpc_every``) after the state it is made from a
+            plan is taken; the tick then waits for it if the worker is late. Default: half of ``mpc_every``.
     """
 
     def __init__(
@@ -212,6 +280,8 @@ class BalanceController:
         friction_coefficient: float = 0.7,
         foot_hold_share: float = 0.5,
         observer_options: dict | None = None,
+        planning: str = "inline",
+        plan_latency_ticks: int | None = None,
     ):
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
@@ -226,6 +296,17 @@ class BalanceController:
             raise ValueError(f"foot_hold_share must be a share of the weight in [0, 0.5], got {foot_hold_share!r}")
         if int(mpc_every) < 1:
             raise ValueError(f"mpc_every must be a positive number of ticks, got {mpc_every!r}")
+        if planning not in PLANNING:
+            raise ValueError(f"unknown planning {planning!r}: use one of {', '.join(PLANNING)}")
+        if planning == "inline":
+            if plan_latency_ticks not in (None, 0):
+                raise ValueError("plan_latency_ticks is for planning='background': inline plans are used at once")
+            plan_latency_ticks = 0
+        elif plan_latency_ticks is None:
+            plan_latency_ticks = max(1, int(mpc_every) // 2)
+        elif not 1 <= int(plan_latency_ticks) <= int(mpc_every):
+            raise ValueError(f"plan_latency_ticks must be 1 to mpc_every ({int(mpc_every)}) ticks for background "
+                             f"planning, got {plan_latency_ticks!r}")  # fmt: skip
         self.robot = robot
         self.strategy = strategy
         self.arms_tied = bool(arms_tied)
@@ -233,6 +314,8 @@ class BalanceController:
         self.mpc_every = int(mpc_every)
         self.actuation = actuation
         self.foot_hold_share = float(foot_hold_share)
+        self.planning = planning
+        self.plan_latency_ticks = int(plan_latency_ticks)
         model = robot.model
         effort = model.effortLimit[6:]
         torque_mode = self.torque_mode = actuation == "torque" and strategy != "pd"
@@ -290,22 +373,51 @@ class BalanceController:
                 (robot.pendulum_parameters[plane].inertia1_kgm2, robot.pendulum_parameters[plane].inertia2_kgm2)
                 for plane in PLANES
             )  # fmt: skip
-        # The times after a plan (s) of the ticks until the next one, for its sub-CoM targets: the references hold
-        # the first interval's accelerations up to its end.
+        # The times after the state a plan starts from (s) of the ticks that use it, for its sub-CoM targets: the
+        # references hold the first interval's accelerations up to its end.
+        self._planner = None
         if self.mpc is not None:
             first_interval_s = min(mpc.problem.dt_s for mpc in self.mpc.mpcs.values())
-            self._plan_times_s = np.minimum(np.arange(self.mpc_every + 2) * self.tick_s, first_interval_s)
+            ticks = self.mpc_every + self.plan_latency_ticks + 2
+            self._plan_times_s = np.minimum(np.arange(ticks) * self.tick_s, first_interval_s)
+            self._last_plan_tick = ticks - 3  # the last tick the accelerations reach
         self.reset()
+        if self.mpc is not None:
+            # Forked last, once everything the worker plans with is built.
+            self._planner = (InlinePlanner(self._make_plan) if planning == "inline" else
+                             BackgroundPlanner(self._make_plan, self._reset_reference, _PlanCodec(self),
+                                               self.plan_latency_ticks))  # fmt: skip
+
+    def close(self) -> None:
+        """End the background planner's worker process (nothing to do planning inline). The controller then plans
+        inline, from its next tick's state."""
+        if isinstance(self._planner, BackgroundPlanner):
+            self._plan_inline()
+
+    def _plan_inline(self) -> None:
+        self._planner.close()
+        self._planner = InlinePlanner(self._make_plan)
+        self.planning, self.plan_latency_ticks = "inline", 0
+        self._waiting, self._ticks_since_request = False, self.mpc_every
+
+    def __enter__(self) -> "BalanceController":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Start over from configuration ``q`` (the standing posture by default)."""
         robot = self.robot
         q = robot.q_standing.copy() if q is None else np.array(q, dtype=float)
-        self.ik.reset(robot.q_standing)
-        self._configuration_ref = q.copy()
+        self._reset_reference(q)
         self._plan: Plan | None = None
-        self._planned: tuple[np.ndarray, ...] = ()
+        self._planned: _Planned | None = None
         self._ticks_since_plan = 0
+        self._ticks_since_request = self.mpc_every  # the first tick asks for a plan
+        self._waiting = False
+        if self._planner is not None:
+            self._planner.reset(q)
         self._tick = 0
         self._fallen = False
         self._hold = _Hold(robot.q_standing[7:].copy(), np.zeros(robot.model.nv - 6), self._standing_tau.copy(),
@@ -338,30 +450,23 @@ class BalanceController:
 
     def _balance(self, q: np.ndarray, v: np.ndarray, start: float) -> Command:
         robot = self.robot
-        planning = self._plan is None or self._ticks_since_plan >= self.mpc_every
+        # The tick needs rod 1's leans and the sub-CoMs, which the kinematics the feed-forward shares hold: rod 1
+        # points from the ankle point to the lower CoM (see dipmpc.mapping). The planner maps the whole pendulum.
         measured = self.ik.shared_kinematics(q)
-        if planning:
-            state = robot.pendulum_state(q, v)
-            leans = state.sagittal.theta1_rad, state.frontal.theta1_rad
-            sub_coms = np.array([state.lower_com_m, state.upper_com_m])
-        else:
-            # Between plans only rod 1's leans and the sub-CoMs are needed, which the kinematics the feed-forward
-            # shares hold: rod 1 points from the ankle point to the lower CoM (see dipmpc.mapping).
-            state = functools.partial(robot.pendulum_state, q.copy(), v.copy())
-            sub_coms = measured.sub_coms
-            rod = measured.lower_com - measured.ankle_point
-            leans = math.atan2(rod[0], rod[2]), math.atan2(rod[1], rod[2])
+        sub_coms = measured.sub_coms
+        rod = measured.lower_com - measured.ankle_point
+        leans = math.atan2(rod[0], rod[2]), math.atan2(rod[1], rod[2])
+        state = functools.partial(robot.pendulum_state, q.copy(), v.copy())
         if self._fallen or abs(leans[0]) > FALL_LEAN_RAD or abs(leans[1]) > FALL_LEAN_RAD:
             self._fallen = True
             return self._holding("the robot leans beyond recovery", start, ControllerMode.FALLEN, state)
-        if planning:
-            self._plan = self.mpc.solve(state)
-            self._planned = self._planned_sub_coms(self._plan, state)
-            self._ticks_since_plan = 0
-        now = self._ticks_since_plan
+        if self._advance_plan(q, v) and self._planned.pendulum is not None:
+            state = self._planned.pendulum
+        # A plan that failed leaves the last one in use a little longer: its references end where they were planned.
+        now = min(self._ticks_since_plan, self._last_plan_tick)
         self._ticks_since_plan += 1
         plan = self._plan
-        positions, _, step_rates, accelerations = self._planned
+        positions, _, step_rates, accelerations = self._planned.sub_coms
         planned, rate, acceleration = positions[now], step_rates[now], accelerations[now]
         # The IK integrates the reference configuration, which the joint impedance holds the robot to. Its
         # sub-CoMs move with the plan over the tick, plus a slow servo of the measured sub-CoMs onto the plan (it
@@ -386,7 +491,7 @@ class BalanceController:
         self._hold = _Hold(joint_q_ref, joint_v_ref, tau, result.q_ref.copy())
         return Command(
             self._hold.q_ref, self._hold.v_ref, self._hold.tau_ff, _balancing_status(plan.status, result.status), state,
-            plan, self._hold.configuration, time.perf_counter() - start,
+            plan, self._hold.configuration, time.perf_counter() - start, plan_age_s=now * self.tick_s,
         )  # fmt: skip
 
     def _balance_torque(self, q: np.ndarray, v: np.ndarray, start: float) -> Command:
@@ -402,16 +507,14 @@ class BalanceController:
             self._fallen = True
             return self._holding("the robot leans beyond recovery", start, ControllerMode.FALLEN, pendulum, q, v)
         configuration_ref = None
+        plan_age_s = 0.0
         if self.mpc is None:
             targets = self._com_targets(state)
             plan_status = None
         else:
-            if self._plan is None or self._ticks_since_plan >= self.mpc_every:
-                pendulum = self.dynamics.pendulum_state()
-                self._plan = self.mpc.solve(pendulum, self._observed_pushes(state, pendulum) if pushing else None)
-                self._planned = self._planned_sub_coms(self._plan, pendulum)
-                self._planned_trunk = self._planned_trunk_motion(self._plan)
-                self._ticks_since_plan = 0
+            if self._advance_plan(q, v, pushing, self.dynamics.pendulum_state) and self._planned.pendulum is not None:
+                pendulum = self._planned.pendulum
+            plan_age_s = self._ticks_since_plan * self.tick_s
             targets, configuration_ref = self._plan_targets(state, pushing)
             plan_status = self._plan.status
         result = self.dynamics.solve(targets)
@@ -432,8 +535,77 @@ class BalanceController:
             self._hold.q_ref, joint_v_ref, tau, _balancing_status(plan_status, None, result.status), pendulum,
             self._plan, self._hold.configuration, time.perf_counter() - start,
             observer.force_n.copy() if pushing else np.zeros(3), observer.push_height_above_com_m(),
-            observer.bandwidth_hz,
+            observer.bandwidth_hz, plan_age_s,
         )  # fmt: skip
+
+    def _reset_reference(self, q: np.ndarray) -> None:
+        """Start the IK's reference motion over from ``q`` (in the planner's process too)."""
+        self.ik.reset(self.robot.q_standing)
+        self._configuration_ref = np.array(q, dtype=float)
+
+    def _advance_plan(self, q, v, pushing: bool = False, shared_pendulum: Callable | None = None) -> bool:
+        """Ask the planner for a plan every ``mpc_every`` ticks, from this tick's state, and take each
+        ``plan_latency_ticks`` after its request (the first at once). Returns whether this tick took one.
+
+        ``shared_pendulum``: computes the tick's pendulum state from a pass already made (torque mode), for the
+        inline planner. Should the background planner's worker stop, the controller plans inline from this tick on
+        (with a warning).
+        """
+        try:
+            return self._advance_planner(q, v, pushing, shared_pendulum)
+        except PlannerStopped as stopped:
+            warnings.warn(f"{stopped}: the controller plans inline from now on", RuntimeWarning, stacklevel=3)
+            self._plan_inline()
+            return self._advance_planner(q, v, pushing, shared_pendulum)
+
+    def _advance_planner(self, q, v, pushing, shared_pendulum) -> bool:
+        planner = self._planner
+        since = self._ticks_since_request
+        self._ticks_since_request += 1  # counted first: a plan that fails is asked for again in time
+        took = False
+        if self._waiting and since >= planner.latency_ticks:
+            self._take_plan(since)
+            took = True
+        if since >= self.mpc_every or self._planned is None:
+            push = self._observed_push() if pushing else None
+            inline = isinstance(planner, InlinePlanner)
+            planner.request(q, v, push, shared_pendulum() if inline and shared_pendulum is not None else None)
+            self._ticks_since_request, self._waiting = 1, True
+            if self._planned is None or planner.latency_ticks == 0:
+                self._take_plan(0)
+                took = True
+        return took
+
+    def _take_plan(self, age_ticks: int) -> None:
+        self._waiting = False
+        planned = self._planner.collect()
+        self._planned, self._plan = planned, planned.plan
+        self._ticks_since_plan = age_ticks
+
+    def _make_plan(self, q, v, push, pendulum: PendulumState | None = None) -> _Planned:
+        """A plan from the measured ``q, v`` (and the pendulum state they map to, when the tick has it), knowing of
+        the observed push ``push`` (:meth:`_observed_push`, ``None`` when there is none), and what the ticks that
+        use it need: the sub-CoMs it puts at each of them, in torque mode also the trunk's motion and the IK's
+        reference step. Runs in the planner's process."""
+        if pendulum is None:
+            pendulum = self.robot.pendulum_state(q, v)
+        plan = self.mpc.solve(pendulum, None if push is None else self._observed_pushes(pendulum, *push))
+        planned = _Planned(plan, self._planned_sub_coms(plan, pendulum), pendulum=pendulum)
+        if self.torque_mode:
+            planned.trunk = self._planned_trunk_motion(plan)
+            # The reference motion: the IK moves the reference configuration with the plan (as in position mode),
+            # one step over the plan's period.
+            positions, _, step_rates, _ = planned.sub_coms
+            robot = self.robot
+            com, upper = pendulum.com_m, pendulum.upper_com_m
+            lower = (robot.total_mass_kg * com - robot.upper_mass_kg * upper) / robot.lower_mass_kg
+            measured = np.array([lower, upper])
+            velocities = step_rates[0] + self.tracking_gain_1_s * (positions[0] - measured)
+            start = self._configuration_ref
+            reference = self.ik.solve(start, None, None, velocities[0], velocities[1])
+            planned.reference_motion = (start[7:].copy(), reference.v_ref[6:].copy())
+            planned.configuration_ref = self._configuration_ref = reference.q_ref
+        return planned
 
     def _com_targets(self, state) -> DynamicsTargets:
         """``com``: the whole CoM pulled onto the standing one, the trunk upright, the standing posture."""
@@ -471,12 +643,17 @@ class BalanceController:
         force[2] = 0.0
         return {"external_force_n": force, "external_point_m": self.observer.push_point_m(state)}
 
-    def _observed_pushes(self, state, pendulum: PendulumState) -> dict[str, ObservedPush]:
-        """The push the observer sees, per plane, for the MPC: its force along the plane and its height above the
-        plane's ankle point."""
-        height_m = state.com[2] + self.observer.push_height_above_com_m()
-        force = self.observer.force_n
-        age_s = self.observer.push_age_s
+    def _observed_push(self) -> tuple[np.ndarray, float, float]:
+        """What the MPC is told of the push the observer sees now: its force (3, N), its height above the CoM (m),
+        and how long it has been seen (s)."""
+        observer = self.observer
+        return observer.force_n.copy(), observer.push_height_above_com_m(), observer.push_age_s
+
+    def _observed_pushes(self, pendulum: PendulumState, force: np.ndarray, height_above_com_m: float,
+                         age_s: float) -> dict[str, ObservedPush]:  # fmt: skip
+        """The push (:meth:`_observed_push`) per plane, for the MPC: its force along the plane, its height above the
+        plane's ankle point, and how much longer it is expected to go on."""
+        height_m = pendulum.com_m[2] + height_above_com_m
         if age_s > self.lasting_after_s:
             ahead_s = math.inf  # a push that has outlasted an impulse is held over the whole horizon
         else:
@@ -495,22 +672,14 @@ class BalanceController:
         the plan knows and a tick does not: how far to fold the hip and move the masses, and when to bring them back.
         The trunk turns with the plan's upper rod, and the posture follows the IK's reference motion.
         """
-        now = self._ticks_since_plan
+        # A plan that failed leaves the last one in use a little longer: its references end where they were planned.
+        now = min(self._ticks_since_plan, self._last_plan_tick)
         self._ticks_since_plan += 1
-        plan = self._plan
-        positions, _, step_rates, accelerations = self._planned
-        if now == 0:
-            # The reference motion: the IK moves the reference configuration with the plan (as in position mode),
-            # one step over the plan's period.
-            measured = np.array([state.lower_com, state.upper_com])
-            velocities = step_rates[0] + self.tracking_gain_1_s * (positions[0] - measured)
-            start = self._configuration_ref
-            reference = self.ik.solve(start, None, None, velocities[0], velocities[1])
-            self._reference_motion = (start[7:].copy(), reference.v_ref[6:].copy())
-            self._configuration_ref = reference.q_ref
-        joint_start, joint_rates = self._reference_motion
+        plan, planned = self._plan, self._planned
+        positions, _, step_rates, accelerations = planned.sub_coms
+        joint_start, joint_rates = planned.reference_motion
         com, relative, trunk_rotation, trunk_rate, posture = self._tick_targets
-        (pitch, pitch_rate, pitch_acceleration), (roll, roll_rate, roll_acceleration) = self._planned_trunk
+        (pitch, pitch_rate, pitch_acceleration), (roll, roll_rate, roll_acceleration) = planned.trunk
         _plan_tick_targets(
             positions[now], step_rates[now], accelerations[now], state.lower_com, state.upper_com,
             state.lower_com_velocity, state.upper_com_velocity, state.com, state.com_velocity, self._com_target_now(),
@@ -527,7 +696,7 @@ class BalanceController:
             trunk_angular_velocity=trunk_rate, momentum_rate=momentum, posture_q=posture, posture_v=joint_rates,
             **self._external(state),
         )  # fmt: skip
-        return targets, self._configuration_ref
+        return targets, planned.configuration_ref
 
     def _planned_trunk_motion(self, plan: Plan) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """The upper rod's lean relative to standing (rad), its rate (rad/s) and acceleration (rad/s²) at the plan's

@@ -271,6 +271,14 @@ def run_push(
     # trial must not depend on the trials that ran before it.
     controller = BalanceController(robot, strategy, arms_tied=arms_tied, tick_s=step_s, actuation=actuation,
                                    **(controller_options or {}))  # fmt: skip
+    with controller:  # ends a background planner's worker with the trial
+        return _run_trial(robot, strategy, impulse_ns, degrees, plane, duration_s, arms_tied, sim, controller,
+                          settle_steps, push_steps, total_steps, force_n, log_period_s, on_tick, start_wall)
+
+
+def _run_trial(robot, strategy, impulse_ns, degrees, plane, duration_s, arms_tied, sim, controller, settle_steps,
+               push_steps, total_steps, force_n, log_period_s, on_tick, start_wall) -> PushResult:  # fmt: skip
+    step_s = sim.timestep_s
     sim.reset()
     sim.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
     extremes = _Extremes(plane, sim.mujoco_humanoid.effort_limits_nm)

@@ -26,6 +26,7 @@ from typing import Iterator, Sequence
 
 from ..bounds import DIRECTIONS, ankle_bound_ns, ankle_hip_bound_ns, push_geometry
 from ..controller import ACTUATIONS, default_actuation
+from ..planning import PLANNING
 from ..errors import DipmpcError
 from ..push import DEFAULT_OBSERVE_S, DEFAULT_PUSH_DURATION_S, DEFAULT_SETTLE_S, direction_degrees, run_push
 from .journal import TrialJournal
@@ -83,6 +84,7 @@ class PushTrialSpec:
     observe_s: float
     code_fingerprint: str
     robot_fingerprint: str
+    planning: str = "inline"
 
 
 # --- fingerprints ------------------------------------------------------------------------------------------------
@@ -141,6 +143,7 @@ def run_trial(spec: PushTrialSpec) -> dict:
     result = run_push(
         robot, spec.strategy, spec.impulse_ns, spec.direction_deg, spec.duration_s, spec.arms_tied,
         settle_s=spec.settle_s, observe_s=spec.observe_s, simulation=simulation, actuation=spec.actuation,
+        controller_options={"planning": spec.planning} if spec.planning != "inline" else None,
     )  # fmt: skip
     return result.as_dict()
 
@@ -219,6 +222,7 @@ def run_push_benchmark(
     check_fractions: Sequence[float] = DEFAULT_CHECK_FRACTIONS,
     progress: bool = True,
     actuation: str | None = None,
+    planning: str = "inline",
 ) -> dict:
     """Find J_max for every robot, direction and strategy; write ``results.json``, ``results.md`` and
     ``j_max.png`` into ``out_dir`` (atomically) and return what ``results.json`` holds.
@@ -239,6 +243,8 @@ def run_push_benchmark(
         actuation: ``"torque"`` or ``"position"`` for every robot; by default each robot's own
             (:func:`~dipmpc.controller.default_actuation`). ``com`` runs only in torque mode: its cells are left
             out for robots in position mode.
+        planning: Where each trial's controller runs its MPC (:mod:`dipmpc.planning`): ``"inline"`` or
+            ``"background"`` (a worker process per trial beside it, its plans taken a few ticks late).
     """
     from .. import load_robot
     from ..sim import Simulation
@@ -248,6 +254,8 @@ def run_push_benchmark(
     start = time.perf_counter()
     if actuation is not None and actuation not in ACTUATIONS:
         raise DipmpcError(f"unknown actuation {actuation!r}: use one of {', '.join(ACTUATIONS)}")
+    if planning not in PLANNING:
+        raise DipmpcError(f"unknown planning {planning!r}: use one of {', '.join(PLANNING)}")
     loaded = {name: load_robot(name) for name in dict.fromkeys(robots)}
     actuations = {name: actuation or default_actuation(robot) for name, robot in loaded.items()}
     cells = _cells(robots, directions, strategies, actuations)
@@ -267,7 +275,8 @@ def run_push_benchmark(
     def make_spec(cell: PushCell, impulse_ns: float) -> PushTrialSpec:
         strategy, arms_tied = STRATEGY_CELLS[cell.strategy]
         return PushTrialSpec(cell.robot, strategy, arms_tied, actuations[cell.robot], direction_degrees(cell.direction),
-                             impulse_ns, duration_s, settle_s, observe_s, code, fingerprints[cell.robot])  # fmt: skip
+                             impulse_ns, duration_s, settle_s, observe_s, code, fingerprints[cell.robot],
+                             planning)  # fmt: skip
 
     out_dir = Path(out_dir)
     journal = TrialJournal(out_dir / JOURNAL_NAME)
@@ -294,8 +303,9 @@ def run_push_benchmark(
         trial_wall_s[label] = sum(result["wall_time_s"] for result in stats.trials[cell].values())
     results = {
         "command": benchmark_command(robots, [c.direction for c in cells], strategies, duration_s, out_dir,
-                                     resolution_ns, settle_s, observe_s, actuation),  # fmt: skip
+                                     resolution_ns, settle_s, observe_s, actuation, planning),  # fmt: skip
         "actuation": {labels[name]: mode for name, mode in actuations.items()},
+        "planning": planning,
         "protocol": {
             "settle_s": settle_s,
             "push_duration_s": duration_s,

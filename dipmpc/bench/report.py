@@ -31,6 +31,7 @@ _COLORS = {"pd": "0.6", "com": "0.3", "ankle": "tab:blue", "hip": "tab:green", "
 def benchmark_command(
     robots: Sequence[str], directions: Sequence[str], strategies: Sequence[str], duration_s: float,
     out_dir: str | Path, resolution_ns: float, settle_s: float, observe_s: float, actuation: str | None = None,
+    planning: str = "inline",
 ) -> str:  # fmt: skip
     """The ``dipmpc bench push`` command line that regenerates these results."""
     from .push_recovery import DEFAULT_RESOLUTION_NS
@@ -45,6 +46,8 @@ def benchmark_command(
             words += [option, f"{value:g}"]
     if actuation is not None:
         words += ["--actuation", actuation]
+    if planning != "inline":
+        words += ["--planning", planning]
     words += ["--out", str(out_dir)]
     return shlex.join(words)
 

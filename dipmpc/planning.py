@@ -1,0 +1,344 @@
+"""Where the balance controller's MPC runs: within the tick that asks for a plan, or in a worker process beside the
+robot loop.
+
+A plan takes several times a whole tick's other work (the pendulum state, both planes' QPs, the sub-CoM references
+and, in torque mode, the IK's reference step): solved within the tick that asks for it (``"inline"``), every
+``mpc_every``-th tick overruns a 1 ms period. ``"background"`` hands the work to a worker process, a copy of the
+controller forked when it is built, and takes the answer a fixed number of ticks later (``plan_latency_ticks``),
+shifted to the current time: the plan's references are functions of the time since the state it was made from.
+
+The answer is taken at that tick whether the worker was quick or not (it waits for a late one): a simulation gives
+the same result on a quiet and on a loaded machine, and a robot loop keeps its deadline as long as a plan takes less
+than the latency. A thread would not do: the MPC holds Python's global interpreter lock most of its time, and the
+tick beside it would run at a third of its speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import mmap
+import multiprocessing
+import os
+import pickle
+import signal
+import weakref
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .signals import die_with_parent
+
+PLANNING = ("inline", "background")
+
+
+class PlannerStopped(RuntimeError):
+    """The worker process that plans in the background stopped (it died, or its pipe broke)."""
+
+
+class InlinePlanner:
+    """Plans within the tick: :meth:`collect` returns what the last :meth:`request` computed."""
+
+    latency_ticks = 0
+
+    def __init__(self, work: Callable[..., Any]):
+        self._work = work
+        self._answer = None
+
+    def request(self, *arguments) -> None:
+        self._answer = self._work(*arguments)
+
+    def collect(self):
+        answer, self._answer = self._answer, None
+        return answer
+
+    def reset(self, *arguments) -> None:
+        self._answer = None
+
+    def close(self) -> None:
+        pass
+
+
+class BackgroundPlanner:
+    """Plans in a forked worker process.
+
+    Args:
+        work: Called in the worker with a request's arguments; returns the answer.
+        reset: Called in the worker with :meth:`reset`'s arguments (picklable).
+        codec: How requests and answers cross (see :class:`PlanCodec`): only objects both processes do not hold.
+        latency_ticks: How many ticks after its request a plan is taken (>= 1).
+
+    The worker is a fork of the process that builds the planner, made at once: it holds a copy of everything
+    ``work`` uses as it is then. Requests and answers cross through memory the two processes share, each signalled
+    by a semaphore: a pipe's system calls cost a tick 50-100 µs per message on a virtual machine, shared memory a
+    few. The worker ends with :meth:`close`, when the planner is garbage-collected, or when its parent process
+    dies.
+    """
+
+    def __init__(self, work, reset, codec: "PlanCodec", latency_ticks: int):
+        if "fork" not in multiprocessing.get_all_start_methods():
+            raise RuntimeError(
+                "planning='background' forks a worker process, which this platform cannot: use planning='inline'"
+            )
+        self.latency_ticks = int(latency_ticks)
+        self._codec = codec
+        self._pending = 0
+        self._mailbox = mailbox = _Mailbox(codec.request_size)
+        context = multiprocessing.get_context("fork")
+        self._process = context.Process(target=_serve, args=(mailbox, work, reset, codec, os.getpid()), daemon=True,
+                                        name="dipmpc-planner")  # fmt: skip
+        self._process.start()
+        self._finalizer = weakref.finalize(self, _stop, self._process, mailbox)
+
+    @property
+    def alive(self) -> bool:
+        return self._process.is_alive()
+
+    def request(self, *arguments) -> None:
+        """Ask for a plan (at most one at a time: :meth:`collect` it before the next)."""
+        if self._pending:
+            raise RuntimeError("a plan is still being made: collect it before asking for the next")
+        if not self._process.is_alive():
+            raise PlannerStopped(f"the planning process stopped (exit code {self._process.exitcode})")
+        mailbox = self._mailbox
+        self._codec.write_request(arguments, mailbox.request)
+        mailbox.post(_PLAN)
+        self._pending = 1
+
+    def collect(self):
+        """The answer to the last request (waits for it)."""
+        if not self._pending:
+            raise RuntimeError("no plan was requested")
+        self._pending = 0
+        kind, header, shapes = self._wait()
+        if kind == _ERROR:
+            raise ValueError(f"the planning process failed: {header}")
+        return self._codec.unpack(header, ArrayUnpacker(shapes, self._mailbox.answer_floats()))
+
+    def reset(self, *arguments) -> None:
+        """Drop the answer not yet collected and reset the worker (waits until it has)."""
+        if self._pending:
+            self._pending = 0
+            self._wait()
+        self._mailbox.post(_RESET, arguments)
+        self._wait()
+
+    def close(self) -> None:
+        self._finalizer()
+
+    def _wait(self) -> tuple:
+        mailbox = self._mailbox
+        while not mailbox.answered.acquire(timeout=0.1):
+            if not self._process.is_alive():
+                raise PlannerStopped(f"the planning process stopped (exit code {self._process.exitcode})")
+        return mailbox.answer()
+
+
+class PlanCodec:
+    """How a planner's requests and answers cross between the processes (see :class:`BackgroundPlanner`).
+
+    ``request_size`` floats carry a request: ``write_request(arguments, floats)`` in the robot loop,
+    ``read_request(floats)`` (the arguments again) in the worker. ``pack(answer, arrays)`` in the worker returns
+    the answer as plain picklable values, its arrays put in an :class:`ArrayPacker`; ``unpack(values, arrays)`` in
+    the robot loop builds it again from those and an :class:`ArrayUnpacker`.
+    """
+
+    request_size: int
+
+    def write_request(self, arguments: tuple, floats: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def read_request(self, floats: np.ndarray) -> tuple:
+        raise NotImplementedError
+
+    def pack(self, answer, arrays: "ArrayPacker"):
+        raise NotImplementedError
+
+    def unpack(self, values, arrays: "ArrayUnpacker"):
+        raise NotImplementedError
+
+
+# Message kinds.
+_PLAN, _RESET, _STOP, _ERROR = 1, 2, 3, 4
+
+
+class _Mailbox:
+    """Memory shared by the robot loop and its planner (an anonymous mapping, inherited by the fork): one request
+    and one answer at a time, each handed over by a semaphore."""
+
+    _CONTROL = 8  # int64 slots: request kind, request bytes, answer kind, answer bytes, answer floats
+    _BYTES = 1 << 18  # per direction, for pickled values
+    _FLOATS = 1 << 19  # of the answer
+
+    def __init__(self, request_size: int):
+        self._request_size = int(request_size)
+        size = 8 * (self._CONTROL + self._request_size + self._FLOATS) + 2 * self._BYTES
+        self._memory = mmap.mmap(-1, size)
+        offset = 8 * self._CONTROL
+        self._control = np.frombuffer(self._memory, dtype=np.int64, count=self._CONTROL)
+        self.request = np.frombuffer(self._memory, dtype=float, count=self._request_size, offset=offset)
+        offset += 8 * self._request_size
+        self._floats = np.frombuffer(self._memory, dtype=float, count=self._FLOATS, offset=offset)
+        offset += 8 * self._FLOATS
+        self._request_bytes = slice(offset, offset + self._BYTES)
+        self._answer_bytes = slice(offset + self._BYTES, offset + 2 * self._BYTES)
+        context = multiprocessing.get_context("fork")
+        self.requested, self.answered = context.Semaphore(0), context.Semaphore(0)
+
+    # The robot loop's side.
+    def post(self, kind: int, values=None) -> None:
+        if values is not None:
+            self._control[1] = self._write(self._request_bytes, values)
+        self._control[0] = kind
+        self.requested.release()
+
+    def answer(self) -> tuple:
+        """``(kind, values, shapes)`` of the last answer."""
+        control = self._control
+        values, shapes = pickle.loads(self._memory[self._answer_bytes.start:self._answer_bytes.start + control[3]])
+        return int(control[2]), values, shapes
+
+    def answer_floats(self) -> np.ndarray:
+        """A copy of the answer's floats: the worker writes the next answer into the same memory."""
+        return self._floats[:self._control[4]].copy()
+
+    # The worker's side.
+    def next_request(self) -> tuple:
+        """``(kind, values)`` of the next request (waits for it)."""
+        self.requested.acquire()
+        control = self._control
+        kind = int(control[0])
+        values = None
+        if kind == _RESET:
+            values = pickle.loads(self._memory[self._request_bytes.start:self._request_bytes.start + control[1]])
+        return kind, values
+
+    def reply(self, kind: int, values=None, shapes=(), floats: int = 0) -> None:
+        control = self._control
+        control[3] = self._write(self._answer_bytes, (values, shapes))
+        control[2], control[4] = kind, floats
+        self.answered.release()
+
+    def answer_buffer(self) -> np.ndarray:
+        return self._floats
+
+    def _write(self, region: slice, values) -> int:
+        data = pickle.dumps(values, protocol=pickle.HIGHEST_PROTOCOL)
+        if len(data) > region.stop - region.start:
+            raise ValueError(f"a planner message of {len(data)} bytes does not fit in {region.stop - region.start}")
+        self._memory[region.start:region.start + len(data)] = data
+        return len(data)
+
+
+def _serve(mailbox: _Mailbox, work, reset, codec: PlanCodec, parent_pid: int) -> None:
+    """The worker's loop: answer requests in order until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the robot loop's to handle
+    die_with_parent(parent_pid)
+    _yield_to_the_loop()
+    while True:
+        kind, values = mailbox.next_request()
+        if kind == _STOP:
+            return
+        if kind == _RESET:
+            reset(*values)
+            mailbox.reply(_RESET)
+            continue
+        try:
+            arrays = ArrayPacker(mailbox.answer_buffer())
+            header = codec.pack(work(*codec.read_request(mailbox.request)), arrays)
+        except Exception as error:  # the robot loop decides what a failed plan means
+            mailbox.reply(_ERROR, f"{type(error).__name__}: {error}")
+            continue
+        mailbox.reply(_PLAN, header, arrays.shapes, arrays.size)
+
+
+def _yield_to_the_loop() -> None:
+    """Keep the worker from preempting the robot loop when a request wakes it on the loop's core: Linux's batch
+    policy gives a woken process no precedence over the running one (a request otherwise costs the tick the
+    worker's first time slice)."""
+    if hasattr(os, "sched_setscheduler") and hasattr(os, "SCHED_BATCH"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:
+            pass
+
+
+def _stop(process, mailbox: _Mailbox) -> None:
+    if process.is_alive():
+        mailbox.post(_STOP)
+        process.join(timeout=1.0)
+    if process.is_alive():
+        process.kill()
+        process.join(timeout=1.0)
+
+
+class ArrayPacker:
+    """Gathers the arrays of an answer, one after the other, into one float buffer, each replaced by its index: one
+    buffer crosses much faster than many small arrays."""
+
+    def __init__(self, buffer: np.ndarray):
+        self._buffer = buffer
+        self.shapes: list[tuple] = []
+        self.size = 0
+
+    def put(self, array) -> int:
+        array = np.asarray(array, dtype=float)
+        end = self.size + array.size
+        if end > self._buffer.size:
+            raise ValueError(f"a plan's arrays do not fit in the planner's {self._buffer.size} floats")
+        self._buffer[self.size:end] = array.ravel()
+        self.shapes.append(array.shape)
+        self.size = end
+        return len(self.shapes) - 1
+
+
+class ArrayUnpacker:
+    """The arrays an :class:`ArrayPacker` gathered, as views of the floats that crossed."""
+
+    def __init__(self, shapes, buffer: np.ndarray):
+        self._views = []
+        offset = 0
+        for shape in shapes:
+            size = math.prod(shape)
+            self._views.append(buffer[offset:offset + size].reshape(shape))
+            offset += size
+
+    def get(self, index: int) -> np.ndarray:
+        return self._views[index]
+
+
+def pack_plan(plan, mpcs: dict, arrays: ArrayPacker) -> tuple:
+    """A plan as plain values, without the objects its planes share with their MPCs (the condensed problem, the
+    pendulum), which the robot loop's process holds too, and with its arrays in ``arrays``: :func:`unpack_plan`
+    builds it again."""
+    packed = []
+    for plane, planar in plan.planes.items():
+        mpc = mpcs[plane]
+        shared = {id(getattr(mpc, name)): name for name in ("problem", "pendulum") if hasattr(mpc, name)}
+        values = []
+        for entry in dataclasses.fields(planar):
+            value = getattr(planar, entry.name)
+            if id(value) in shared:
+                values.append((_SHARED, shared[id(value)]))
+            elif isinstance(value, np.ndarray):
+                values.append((_ARRAY, arrays.put(value)))
+            else:
+                values.append((_VALUE, value))
+        packed.append((plane, type(planar), values))
+    return tuple(packed)
+
+
+def unpack_plan(packed: tuple, mpcs: dict, plan_type, arrays: ArrayUnpacker):
+    planes = {}
+    for plane, planar_type, values in packed:
+        mpc = mpcs[plane]
+        arguments = []
+        for kind, value in values:
+            arguments.append(getattr(mpc, value) if kind == _SHARED else arrays.get(value) if kind == _ARRAY else value)
+        planes[plane] = planar_type(*arguments)
+    return plan_type(planes)
+
+
+# What a packed plan's entries hold.
+_SHARED, _ARRAY, _VALUE = 0, 1, 2

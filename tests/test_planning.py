@@ -1,0 +1,182 @@
+"""Background planning: the MPC in a worker process, its plans taken a fixed number of ticks late and used shifted
+to their age; the same plans as inline, a safe tick when the worker fails or dies."""
+
+import numpy as np
+import pytest
+from conftest import cached_robot
+
+from dipmpc.controller import BalanceController
+from dipmpc.planning import ArrayPacker, ArrayUnpacker
+from dipmpc.sim import Simulation
+
+MPC_EVERY = 10
+
+
+def recorded_states(robot, ticks: int, push_n=(60.0, 0.0, 0.0)):
+    """``(q, v)`` of a pushed robot under an inline controller, to feed other controllers the same states."""
+    simulation = Simulation(robot)
+    with BalanceController(robot, "full") as controller:
+        simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
+        simulation.reset()
+        simulation.push(np.asarray(push_n), 0.1)
+        states = []
+        for _ in range(ticks):
+            states.append((simulation.q.copy(), simulation.v.copy()))
+            command = controller.step(simulation.q, simulation.v)
+            simulation.step(command.tau_ff, command.q_ref, command.v_ref)
+    return states
+
+
+@pytest.mark.parametrize("actuation", ["torque", "position"])
+def test_background_plans_are_the_inline_plans_taken_late(actuation):
+    robot = cached_robot("talos")
+    states = recorded_states(robot, 3 * MPC_EVERY + 5)
+    latency = 3
+    inline = BalanceController(robot, "full", actuation=actuation)
+    with BalanceController(robot, "full", actuation=actuation, planning="background",
+                           plan_latency_ticks=latency) as background:  # fmt: skip
+        inline_plans, taken = [], []
+        previous = None
+        for tick, (q, v) in enumerate(states):
+            inline_command = inline.step(q, v)
+            command = background.step(q, v)
+            assert command.status.ok, command.status
+            if tick % MPC_EVERY == 0:
+                inline_plans.append(inline_command.plan)
+            if command.plan is not previous:
+                taken.append((tick, command))
+            previous = command.plan
+    # The first plan is waited for; each later one is taken `latency` ticks after the state it was made from.
+    assert [tick for tick, _ in taken] == [0] + [k * MPC_EVERY + latency for k in range(1, 4)]
+    for (tick, command), expected in zip(taken, inline_plans):
+        assert command.plan_age_s == pytest.approx((tick % MPC_EVERY) * 1e-3)
+        for plane in ("sagittal", "frontal"):
+            np.testing.assert_allclose(command.plan.planes[plane].q, expected.planes[plane].q, atol=1e-9)
+            np.testing.assert_allclose(command.plan.planes[plane].ddq, expected.planes[plane].ddq, atol=1e-7)
+            assert command.plan.planes[plane].status == expected.planes[plane].status
+
+
+def test_a_plan_is_used_at_its_age_until_the_next_is_taken():
+    robot = cached_robot("g1")
+    with BalanceController(robot, "full", planning="background", plan_latency_ticks=4) as controller:
+        q, v = robot.q_standing, np.zeros(robot.model.nv)
+        ages = [controller.step(q, v).plan_age_s for _ in range(3 * MPC_EVERY)]
+    ticks = np.round(np.array(ages) * 1e3).astype(int)
+    # The first plan from tick 0 serves until tick 13, when the plan made at tick 10 arrives 4 ticks old.
+    assert list(ticks[:16]) == list(range(14)) + [4, 5]
+    assert ticks.max() == MPC_EVERY + 4 - 1
+
+
+def test_background_planning_recovers_from_a_push_as_inline_does():
+    robot = cached_robot("talos")
+    simulation = Simulation(robot)
+    outcomes = {}
+    for planning in ("inline", "background"):
+        with BalanceController(robot, "full", planning=planning) as controller:
+            simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
+            simulation.reset()
+            start = robot.com(robot.q_standing)
+            largest = 0.0
+            for tick in range(2500):
+                if tick == 500:
+                    simulation.anchor_feet()
+                    simulation.push(np.array([200.0, 0.0, 0.0]), 0.1)
+                command = controller.step(simulation.q, simulation.v)
+                simulation.step(command.tau_ff, command.q_ref, command.v_ref)
+                largest = max(largest, abs(robot.com(simulation.q)[0] - start[0]))
+        outcomes[planning] = (simulation.fallen or simulation.stepped, largest)
+    assert not outcomes["inline"][0] and not outcomes["background"][0]
+    # Plans 5 ticks late move the CoM by about as much as plans used at once.
+    assert outcomes["background"][1] == pytest.approx(outcomes["inline"][1], rel=0.2)
+
+
+def test_a_failing_plan_holds_that_tick_and_the_next_plan_goes_on(monkeypatch):
+    robot = cached_robot("g1")
+    calls = {"count": 0}
+    make_plan = BalanceController._make_plan
+
+    def fails_second(self, *arguments):
+        calls["count"] += 1
+        if calls["count"] == 2:
+            raise ValueError("a plan that cannot be made")
+        return make_plan(self, *arguments)
+
+    # The worker is a fork: it plans with the class as it is when the controller is built.
+    monkeypatch.setattr(BalanceController, "_make_plan", fails_second)
+    with BalanceController(robot, "full", planning="background", plan_latency_ticks=2) as controller:
+        q, v = robot.q_standing, np.zeros(robot.model.nv)
+        commands = [controller.step(q, v) for _ in range(3 * MPC_EVERY)]
+    failed = [tick for tick, command in enumerate(commands) if not command.status.ok]
+    assert failed == [MPC_EVERY + 2]
+    assert "a plan that cannot be made" in commands[MPC_EVERY + 2].status.message
+    for command in commands:
+        assert np.isfinite(command.tau_ff).all() and np.isfinite(command.q_ref).all()
+    # The plan after the failed one is taken as usual.
+    assert commands[2 * MPC_EVERY + 2].plan is not commands[2 * MPC_EVERY + 1].plan
+    assert commands[-1].status.ok
+
+
+def test_a_worker_that_dies_leaves_the_controller_planning_inline():
+    robot = cached_robot("g1")
+    controller = BalanceController(robot, "full", planning="background")
+    q, v = robot.q_standing, np.zeros(robot.model.nv)
+    for _ in range(3):
+        controller.step(q, v)
+    process = controller._planner._process
+    process.kill()
+    process.join(timeout=5.0)
+    with pytest.warns(RuntimeWarning, match="planning process stopped"):
+        commands = [controller.step(q, v) for _ in range(2 * MPC_EVERY)]
+    assert controller.planning == "inline"
+    assert all(np.isfinite(command.tau_ff).all() for command in commands)
+    assert commands[-1].status.ok
+
+
+def test_close_ends_the_worker_and_the_controller_goes_on_inline():
+    robot = cached_robot("g1")
+    controller = BalanceController(robot, "full", planning="background")
+    q, v = robot.q_standing, np.zeros(robot.model.nv)
+    controller.step(q, v)
+    process = controller._planner._process
+    controller.close()
+    assert not process.is_alive()
+    assert controller.step(q, v).status.ok
+    assert controller.planning == "inline"
+
+
+def test_reset_drops_a_pending_plan_and_starts_the_worker_over():
+    robot = cached_robot("g1")
+    with BalanceController(robot, "full", planning="background", plan_latency_ticks=5) as controller:
+        q, v = robot.q_standing, np.zeros(robot.model.nv)
+        for _ in range(MPC_EVERY + 2):  # a plan is pending
+            controller.step(q, v)
+        controller.reset()
+        commands = [controller.step(q, v) for _ in range(MPC_EVERY + 6)]
+    assert all(command.status.ok for command in commands)
+    assert commands[0].plan_age_s == 0.0  # the first plan after a reset is waited for
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"planning": "threaded"}, "unknown planning"),
+        ({"planning": "background", "plan_latency_ticks": 0}, "plan_latency_ticks must be 1 to mpc_every"),
+        ({"planning": "background", "plan_latency_ticks": MPC_EVERY + 1}, "plan_latency_ticks must be 1 to"),
+        ({"plan_latency_ticks": 3}, "plan_latency_ticks is for planning='background'"),
+    ],
+)
+def test_bad_planning_options_are_named(options, message):
+    with pytest.raises(ValueError, match=message):
+        BalanceController(cached_robot("g1"), "full", **options)
+
+
+def test_packed_arrays_come_back_with_their_shapes():
+    buffer = np.zeros(64)
+    packer = ArrayPacker(buffer)
+    arrays = [np.arange(6.0).reshape(2, 3), np.array([1.5]), np.arange(24.0).reshape(2, 3, 4)]
+    indices = [packer.put(array) for array in arrays]
+    unpacker = ArrayUnpacker(packer.shapes, buffer[:packer.size].copy())
+    for index, array in zip(indices, arrays):
+        np.testing.assert_array_equal(unpacker.get(index), array)
+    with pytest.raises(ValueError, match="do not fit"):
+        packer.put(np.zeros(64))
