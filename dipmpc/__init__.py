@@ -1,5 +1,9 @@
 """dipmpc: model-predictive balance control of humanoids through the reconfigurable double inverted pendulum."""
 
+from .planning import single_threaded_openmp
+
+single_threaded_openmp()  # before anything runs an OpenMP region (see dipmpc.planning)
+
 from .analysis import MotionIndicators, configuration_indicators, motion_indicators, pearson_rho
 from .controller import BalanceController, Command, ControllerStatus
 from .errors import ConfigurationError, DipmpcError, RobotDescriptionError, UnknownRobotError

@@ -15,6 +15,7 @@ tick beside it would run at a third of its speed.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import math
 import mmap
@@ -81,6 +82,7 @@ class BackgroundPlanner:
             raise RuntimeError(
                 "planning='background' forks a worker process, which this platform cannot: use planning='inline'"
             )
+        _check_openmp_forks()
         self.latency_ticks = int(latency_ticks)
         self._codec = codec
         self._pending = 0
@@ -129,10 +131,18 @@ class BackgroundPlanner:
 
     def _wait(self) -> tuple:
         mailbox = self._mailbox
+        waited_s = 0.0
         while not mailbox.answered.acquire(timeout=0.1):
             if not self._process.is_alive():
                 raise PlannerStopped(f"the planning process stopped (exit code {self._process.exitcode})")
+            waited_s += 0.1
+            if waited_s >= self.stall_timeout_s:
+                self._process.kill()
+                raise PlannerStopped(f"the planning process did not answer within {self.stall_timeout_s:g} s")
         return mailbox.answer()
+
+    # How long (s) a late answer is waited for before the worker is given up as stalled.
+    stall_timeout_s = 2.0
 
 
 class PlanCodec:
@@ -251,6 +261,42 @@ def _serve(mailbox: _Mailbox, work, reset, codec: PlanCodec, parent_pid: int) ->
             mailbox.reply(_ERROR, f"{type(error).__name__}: {error}")
             continue
         mailbox.reply(_PLAN, header, arrays.shapes, arrays.size)
+
+
+def single_threaded_openmp() -> None:
+    """Run OpenMP (which ProxQP and Pinocchio parallelise some loops with) on one thread in this process and the
+    processes it starts, unless ``OMP_NUM_THREADS`` says otherwise.
+
+    At a balance controller's problem sizes the threads add latency (their wake-ups and spin-waits) rather than
+    speed, and a process forked from one whose OpenMP has run a parallel region on several threads hangs at its
+    own first one (its team's threads were not copied): a background planner would never answer. dipmpc calls this
+    when it is imported; the environment variable covers processes started later, the call a libgomp that is loaded
+    already (Pinocchio imported first).
+    """
+    if "OMP_NUM_THREADS" in os.environ:
+        return
+    os.environ["OMP_NUM_THREADS"] = "1"
+    library = _loaded_libgomp()
+    if library is not None:
+        library.omp_set_num_threads(1)
+
+
+def _loaded_libgomp():
+    """GNU OpenMP's library if this process has loaded it, else ``None``."""
+    try:
+        return ctypes.CDLL("libgomp.so.1", mode=getattr(os, "RTLD_NOLOAD", 0) | ctypes.RTLD_GLOBAL)
+    except OSError:
+        return None
+
+
+def _check_openmp_forks() -> None:
+    library = _loaded_libgomp()
+    if library is not None and library.omp_get_max_threads() > 1:
+        raise RuntimeError(
+            f"planning='background' forks a worker, and OpenMP runs on {library.omp_get_max_threads()} threads here "
+            "(OMP_NUM_THREADS): a forked process hangs in OpenMP's first parallel region. Set OMP_NUM_THREADS=1 "
+            "before Python starts, or use planning='inline'"
+        )
 
 
 def _yield_to_the_loop() -> None:

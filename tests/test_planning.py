@@ -1,10 +1,13 @@
 """Background planning: the MPC in a worker process, its plans taken a fixed number of ticks late and used shifted
 to their age; the same plans as inline, a safe tick when the worker fails or dies."""
 
+import time
+
 import numpy as np
 import pytest
 from conftest import cached_robot
 
+from dipmpc import planning
 from dipmpc.controller import BalanceController
 from dipmpc.planning import ArrayPacker, ArrayUnpacker
 from dipmpc.sim import Simulation
@@ -180,3 +183,40 @@ def test_packed_arrays_come_back_with_their_shapes():
         np.testing.assert_array_equal(unpacker.get(index), array)
     with pytest.raises(ValueError, match="do not fit"):
         packer.put(np.zeros(64))
+
+
+def test_a_stalled_worker_is_given_up_and_the_controller_plans_inline(monkeypatch):
+    robot = cached_robot("g1")
+    calls = {"count": 0}
+    make_plan = BalanceController._make_plan
+
+    def stalls_second(self, *arguments):
+        calls["count"] += 1
+        if calls["count"] == 2:
+            time.sleep(30.0)
+        return make_plan(self, *arguments)
+
+    monkeypatch.setattr(BalanceController, "_make_plan", stalls_second)
+    controller = BalanceController(robot, "full", planning="background", plan_latency_ticks=2)
+    controller._planner.stall_timeout_s = 0.3
+    process = controller._planner._process
+    q, v = robot.q_standing, np.zeros(robot.model.nv)
+    with pytest.warns(RuntimeWarning, match="did not answer within 0.3 s"):
+        commands = [controller.step(q, v) for _ in range(2 * MPC_EVERY)]
+    process.join(timeout=5.0)
+    assert not process.is_alive()
+    assert controller.planning == "inline"
+    assert all(command.status.ok for command in commands)
+
+
+def test_background_planning_refuses_an_openmp_that_a_fork_would_hang_in():
+    library = planning._loaded_libgomp()
+    if library is None:
+        pytest.skip("no GNU OpenMP loaded in this process")
+    assert library.omp_get_max_threads() == 1  # set so when dipmpc was imported
+    library.omp_set_num_threads(2)
+    try:
+        with pytest.raises(RuntimeError, match="OMP_NUM_THREADS=1"):
+            planning._check_openmp_forks()
+    finally:
+        library.omp_set_num_threads(1)
