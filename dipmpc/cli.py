@@ -381,6 +381,9 @@ def _add_bench(subparsers) -> None:
     push.add_argument("--planning", choices=("inline", "background"), default="inline",
                       help="where each trial's controller runs its MPC: within the tick (default) or in a worker "
                            "process beside it, its plans taken a few ticks late, as in a robot loop")  # fmt: skip
+    push.add_argument("--plan-latency", type=int, metavar="TICKS",
+                      help="with --planning background: how many ticks after its state a plan is taken (default: the "
+                           "controller's, 3)")  # fmt: skip
     push.add_argument("--durations", "--duration", nargs="+", type=float, default=[DEFAULT_PUSH_DURATION_S],
                       metavar="S", help=f"push durations (s), a table each (default: {DEFAULT_PUSH_DURATION_S:g}); "
                       "with several, each goes into a folder of --out named after it, e.g. 1s")  # fmt: skip
@@ -411,6 +414,7 @@ def _command_bench_push(args) -> int:
                 args.robots, args.directions, args.strategies, duration_s, out_dir, workers=args.workers,
                 scheduler=args.scheduler, resolution_ns=args.resolution, settle_s=args.settle,
                 observe_s=args.observe, actuation=args.actuation, planning=args.planning,
+                plan_latency_ticks=args.plan_latency,
             )  # fmt: skip
         except KeyboardInterrupt:
             print(f"\ninterrupted: the finished trials are journaled in {out_dir}; rerun the same command to "

@@ -209,12 +209,14 @@ class _PlanCodec(PlanCodec):
         if planned.reference_motion is not None:
             reference = (put(planned.reference_motion[0]), put(planned.reference_motion[1]),
                          put(planned.configuration_ref))  # fmt: skip
-        return (pack_plan(planned.plan, self._mpcs, arrays), tuple(put(a) for a in planned.sub_coms), planned.trunk,
-                reference)  # fmt: skip
+        return (pack_plan(planned.plan, self._mpcs, arrays), tuple(put(a) for a in planned.sub_coms),
+                None if planned.trunk is None else put(planned.trunk), reference)  # fmt: skip
 
     def unpack(self, packed: tuple, arrays) -> _Planned:
         plan, sub_coms, trunk, reference = packed
         get = arrays.get
+        if trunk is not None:
+            trunk = tuple(tuple(motion) for motion in get(trunk).tolist())
         planned = _Planned(unpack_plan(plan, self._mpcs, Plan, arrays), tuple(get(i) for i in sub_coms), trunk)
         if reference is not None:
             planned.reference_motion = (get(reference[0]), get(reference[1]))
@@ -261,7 +263,8 @@ class BalanceController:
             shifted to its age. Call :meth:`close` (or use the controller as a context manager) to end the worker
             before the controller is garbage-collected.
         plan_latency_ticks: Background planning: how many ticks (1 to ``mpc_every``) after the state it is made from a
-            plan is taken; the tick then waits for it if the worker is late. Default: half of ``mpc_every``.
+            plan is taken; the tick then waits for it if the worker is late. Default: :attr:`default_plan_latency_ticks`
+            (3 ticks, at most ``mpc_every``).
     """
 
     def __init__(
@@ -303,7 +306,7 @@ class BalanceController:
                 raise ValueError("plan_latency_ticks is for planning='background': inline plans are used at once")
             plan_latency_ticks = 0
         elif plan_latency_ticks is None:
-            plan_latency_ticks = max(1, int(mpc_every) // 2)
+            plan_latency_ticks = min(self.default_plan_latency_ticks, int(mpc_every))
         elif not 1 <= int(plan_latency_ticks) <= int(mpc_every):
             raise ValueError(f"plan_latency_ticks must be 1 to mpc_every ({int(mpc_every)}) ticks for background "
                              f"planning, got {plan_latency_ticks!r}")  # fmt: skip
@@ -739,6 +742,12 @@ class BalanceController:
     # rolling they prevent (measured in push recovery on TALOS and G1).
     sole_cop_margin_m = 0.005
     torque_cop_margin_m = 0.01
+
+    # Background planning: a plan is taken this many ticks after the state it was made from, 3 ms at 1 kHz, 2.5 times
+    # what TALOS's takes on a two-core machine. Later plans cost recovery: in the push table TALOS's forward J_max
+    # under `full` was 29 N·s planning inline, 29 with plans 2 ticks late, 28 with 3 and 27 with 5 (the other cells
+    # within 1 N·s).
+    default_plan_latency_ticks = 3
 
     # Bandwidth (1/s) of the servo that pulls the reference's sub-CoMs onto the plan.
     tracking_gain_1_s = 20.0

@@ -195,6 +195,7 @@ class _Mailbox:
         self._answer_bytes = slice(offset + self._BYTES, offset + 2 * self._BYTES)
         context = multiprocessing.get_context("fork")
         self.requested, self.answered = context.Semaphore(0), context.Semaphore(0)
+        self._last_answer = (b"", None)
 
     # The robot loop's side.
     def post(self, kind: int, values=None) -> None:
@@ -206,7 +207,12 @@ class _Mailbox:
     def answer(self) -> tuple:
         """``(kind, values, shapes)`` of the last answer."""
         control = self._control
-        values, shapes = pickle.loads(self._memory[self._answer_bytes.start:self._answer_bytes.start + control[3]])
+        data = self._memory[self._answer_bytes.start:self._answer_bytes.start + control[3]]
+        # Plans differ in their floats, which cross apart: their pickled values mostly repeat, and reading them
+        # again costs the tick that takes a plan tens of µs.
+        if data != self._last_answer[0]:
+            self._last_answer = (data, pickle.loads(data))
+        values, shapes = self._last_answer[1]
         return int(control[2]), values, shapes
 
     def answer_floats(self) -> np.ndarray:
@@ -369,6 +375,10 @@ def pack_plan(plan, mpcs: dict, arrays: ArrayPacker) -> tuple:
                 values.append((_SHARED, shared[id(value)]))
             elif isinstance(value, np.ndarray):
                 values.append((_ARRAY, arrays.put(value)))
+            elif type(value) in (float, int):
+                values.append((_NUMBER, (type(value), arrays.put(value))))
+            elif isinstance(value, dict) and all(type(number) is float for number in value.values()):
+                values.append((_FLOATS, (tuple(value), arrays.put(list(value.values())))))
             else:
                 values.append((_VALUE, value))
         packed.append((plane, type(planar), values))
@@ -381,10 +391,18 @@ def unpack_plan(packed: tuple, mpcs: dict, plan_type, arrays: ArrayUnpacker):
         mpc = mpcs[plane]
         arguments = []
         for kind, value in values:
-            arguments.append(getattr(mpc, value) if kind == _SHARED else arrays.get(value) if kind == _ARRAY else value)
+            if kind == _SHARED:
+                value = getattr(mpc, value)
+            elif kind == _ARRAY:
+                value = arrays.get(value)
+            elif kind == _NUMBER:
+                value = value[0](arrays.get(value[1]))
+            elif kind == _FLOATS:
+                value = dict(zip(value[0], arrays.get(value[1]).tolist()))
+            arguments.append(value)
         planes[plane] = planar_type(*arguments)
     return plan_type(planes)
 
 
 # What a packed plan's entries hold.
-_SHARED, _ARRAY, _VALUE = 0, 1, 2
+_SHARED, _ARRAY, _NUMBER, _FLOATS, _VALUE = 0, 1, 2, 3, 4

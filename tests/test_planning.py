@@ -1,6 +1,7 @@
 """Background planning: the MPC in a worker process, its plans taken a fixed number of ticks late and used shifted
 to their age; the same plans as inline, a safe tick when the worker fails or dies."""
 
+import pickle
 import time
 
 import numpy as np
@@ -9,6 +10,7 @@ from conftest import cached_robot
 
 from dipmpc import planning
 from dipmpc.controller import BalanceController
+from dipmpc.mpc import CONFIGURATIONS, BalanceMPC, ObservedPush, Plan
 from dipmpc.planning import ArrayPacker, ArrayUnpacker
 from dipmpc.sim import Simulation
 
@@ -220,3 +222,24 @@ def test_background_planning_refuses_an_openmp_that_a_fork_would_hang_in():
             planning._check_openmp_forks()
     finally:
         library.omp_set_num_threads(1)
+
+
+@pytest.mark.parametrize("configuration", ["standing", "nonlinear"])
+def test_a_packed_plan_comes_back_whole(configuration):
+    robot = cached_robot("talos")
+    mpc = BalanceMPC.for_robot(robot, "full", **CONFIGURATIONS[configuration])
+    state = robot.pendulum_state(robot.q_standing, np.full(robot.model.nv, 0.05))
+    pushes = {"sagittal": ObservedPush(80.0, 1.2, 0.05), "frontal": ObservedPush(-20.0, 1.2, 0.05)}
+    plan = mpc.solve(state, pushes)
+    buffer = np.zeros(1 << 16)
+    packer = ArrayPacker(buffer)
+    header = pickle.loads(pickle.dumps(planning.pack_plan(plan, mpc.mpcs, packer)))
+    again = planning.unpack_plan(header, mpc.mpcs, Plan, ArrayUnpacker(packer.shapes, buffer[:packer.size].copy()))
+    for plane in ("sagittal", "frontal"):
+        before, after = plan.planes[plane], again.planes[plane]
+        assert type(after) is type(before)
+        assert (after.status, after.iterations, after.slack, after.solve_time_s) == (
+            before.status, before.iterations, before.slack, before.solve_time_s)
+        assert type(after.iterations) is int
+        np.testing.assert_array_equal(after.q, before.q)
+        np.testing.assert_array_equal(after.cop_m, before.cop_m)

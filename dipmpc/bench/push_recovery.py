@@ -85,6 +85,7 @@ class PushTrialSpec:
     code_fingerprint: str
     robot_fingerprint: str
     planning: str = "inline"
+    plan_latency_ticks: int | None = None
 
 
 # --- fingerprints ------------------------------------------------------------------------------------------------
@@ -143,7 +144,8 @@ def run_trial(spec: PushTrialSpec) -> dict:
     result = run_push(
         robot, spec.strategy, spec.impulse_ns, spec.direction_deg, spec.duration_s, spec.arms_tied,
         settle_s=spec.settle_s, observe_s=spec.observe_s, simulation=simulation, actuation=spec.actuation,
-        controller_options={"planning": spec.planning} if spec.planning != "inline" else None,
+        controller_options=({"planning": spec.planning, "plan_latency_ticks": spec.plan_latency_ticks}
+                            if spec.planning != "inline" else None),  # fmt: skip
     )  # fmt: skip
     return result.as_dict()
 
@@ -223,6 +225,7 @@ def run_push_benchmark(
     progress: bool = True,
     actuation: str | None = None,
     planning: str = "inline",
+    plan_latency_ticks: int | None = None,
 ) -> dict:
     """Find J_max for every robot, direction and strategy; write ``results.json``, ``results.md`` and
     ``j_max.png`` into ``out_dir`` (atomically) and return what ``results.json`` holds.
@@ -244,7 +247,8 @@ def run_push_benchmark(
             (:func:`~dipmpc.controller.default_actuation`). ``com`` runs only in torque mode: its cells are left
             out for robots in position mode.
         planning: Where each trial's controller runs its MPC (:mod:`dipmpc.planning`): ``"inline"`` or
-            ``"background"`` (a worker process per trial beside it, its plans taken a few ticks late).
+            ``"background"`` (a worker process per trial beside it, its plans taken ``plan_latency_ticks`` ticks
+            late, by default the controller's).
     """
     from .. import load_robot
     from ..sim import Simulation
@@ -256,6 +260,8 @@ def run_push_benchmark(
         raise DipmpcError(f"unknown actuation {actuation!r}: use one of {', '.join(ACTUATIONS)}")
     if planning not in PLANNING:
         raise DipmpcError(f"unknown planning {planning!r}: use one of {', '.join(PLANNING)}")
+    if plan_latency_ticks is not None and planning != "background":
+        raise DipmpcError("a plan latency is for background planning: add --planning background")
     loaded = {name: load_robot(name) for name in dict.fromkeys(robots)}
     actuations = {name: actuation or default_actuation(robot) for name, robot in loaded.items()}
     cells = _cells(robots, directions, strategies, actuations)
@@ -276,7 +282,7 @@ def run_push_benchmark(
         strategy, arms_tied = STRATEGY_CELLS[cell.strategy]
         return PushTrialSpec(cell.robot, strategy, arms_tied, actuations[cell.robot], direction_degrees(cell.direction),
                              impulse_ns, duration_s, settle_s, observe_s, code, fingerprints[cell.robot],
-                             planning)  # fmt: skip
+                             planning, plan_latency_ticks)  # fmt: skip
 
     out_dir = Path(out_dir)
     journal = TrialJournal(out_dir / JOURNAL_NAME)
@@ -303,9 +309,11 @@ def run_push_benchmark(
         trial_wall_s[label] = sum(result["wall_time_s"] for result in stats.trials[cell].values())
     results = {
         "command": benchmark_command(robots, [c.direction for c in cells], strategies, duration_s, out_dir,
-                                     resolution_ns, settle_s, observe_s, actuation, planning),  # fmt: skip
+                                     resolution_ns, settle_s, observe_s, actuation, planning,
+                                     plan_latency_ticks),  # fmt: skip
         "actuation": {labels[name]: mode for name, mode in actuations.items()},
         "planning": planning,
+        "plan_latency_ticks": plan_latency_ticks,
         "protocol": {
             "settle_s": settle_s,
             "push_duration_s": duration_s,

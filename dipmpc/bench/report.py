@@ -31,7 +31,7 @@ _COLORS = {"pd": "0.6", "com": "0.3", "ankle": "tab:blue", "hip": "tab:green", "
 def benchmark_command(
     robots: Sequence[str], directions: Sequence[str], strategies: Sequence[str], duration_s: float,
     out_dir: str | Path, resolution_ns: float, settle_s: float, observe_s: float, actuation: str | None = None,
-    planning: str = "inline",
+    planning: str = "inline", plan_latency_ticks: int | None = None,
 ) -> str:  # fmt: skip
     """The ``dipmpc bench push`` command line that regenerates these results."""
     from .push_recovery import DEFAULT_RESOLUTION_NS
@@ -48,6 +48,8 @@ def benchmark_command(
         words += ["--actuation", actuation]
     if planning != "inline":
         words += ["--planning", planning]
+    if plan_latency_ticks is not None:
+        words += ["--plan-latency", str(plan_latency_ticks)]
     words += ["--out", str(out_dir)]
     return shlex.join(words)
 
