@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import time
 import warnings
 from collections.abc import Callable
@@ -224,6 +225,36 @@ class _PlanCodec(PlanCodec):
         return planned
 
 
+# The controller configurations whose planning kernels this process has loaded (see _load_planning_kernels).
+_PLANNING_KERNELS_LOADED: set = set()
+
+
+def _load_planning_kernels(arguments: dict, torque_mode: bool) -> None:
+    """Make one plan with a throwaway inline controller of the same configuration, once per process and kind of
+    configuration: the compiled kernels a plan runs are loaded from their cache (or compiled) here, before the
+    fork, and not by every worker in its first plan, which may then take seconds."""
+    key = (arguments["strategy"], bool(arguments["arms_tied"]), torque_mode, repr(arguments["mpc_options"]),
+           repr(arguments["ik_options"]))  # fmt: skip
+    if key in _PLANNING_KERNELS_LOADED:
+        return
+    robot = arguments["robot"]
+    throwaway = BalanceController(**{**arguments, "planning": "inline", "plan_latency_ticks": None})
+    standing, still = robot.q_standing, np.zeros(robot.model.nv)
+    throwaway._make_plan(standing, still, None)
+    if torque_mode:  # a push takes more of the MPC's rows
+        throwaway._make_plan(standing, still, (np.array([10.0, 5.0, 0.0]), 0.3, throwaway.lasting_after_s + 0.1))
+    _PLANNING_KERNELS_LOADED.add(key)
+
+
+def default_planning(actuation: str, strategy: str) -> str:
+    """``"background"`` for an MPC strategy in torque actuation, where plans taken 3 ticks late keep every J_max of
+    the push table within 1 N·s of inline planning's, else ``"inline"``: in position actuation the same latency
+    cost up to 3 N·s sideways (the joint impedance follows the plan's references, and older ones pull the body
+    further from where it is). ``"inline"`` too where the platform cannot fork."""
+    background = actuation == "torque" and strategy in MPC_STRATEGIES and hasattr(os, "fork")
+    return "background" if background else "inline"
+
+
 def default_actuation(robot: Humanoid) -> str:
     """``"torque"`` for a robot whose every joint has a torque limit in its URDF (its joints take torques, as TALOS's
     and G1's do in MuJoCo), else ``"position"``."""
@@ -260,8 +291,9 @@ class BalanceController:
         planning: Where the MPC runs (:mod:`dipmpc.planning`): ``"inline"``, within the tick that asks for a plan
             (every ``mpc_every``-th tick then takes several times the others), or ``"background"``, in a worker
             process forked from this one, the plan taken ``plan_latency_ticks`` ticks after its request and used
-            shifted to its age. Call :meth:`close` (or use the controller as a context manager) to end the worker
-            before the controller is garbage-collected.
+            shifted to its age; by default :func:`default_planning` (background in torque actuation). Call
+            :meth:`close` (or use the controller as a context manager) to end the worker before the controller is
+            garbage-collected.
         plan_latency_ticks: Background planning: how many ticks (1 to ``mpc_every``) after the state it is made from a
             plan is taken; the tick then waits for it if the worker is late. Default: :attr:`default_plan_latency_ticks`
             (3 ticks, at most ``mpc_every``).
@@ -283,9 +315,10 @@ class BalanceController:
         friction_coefficient: float = 0.7,
         foot_hold_share: float = 0.5,
         observer_options: dict | None = None,
-        planning: str = "inline",
+        planning: str | None = None,
         plan_latency_ticks: int | None = None,
     ):
+        arguments = {name: value for name, value in locals().items() if name != "self"}
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
         actuation = default_actuation(robot) if actuation is None else actuation
@@ -299,6 +332,8 @@ class BalanceController:
             raise ValueError(f"foot_hold_share must be a share of the weight in [0, 0.5], got {foot_hold_share!r}")
         if int(mpc_every) < 1:
             raise ValueError(f"mpc_every must be a positive number of ticks, got {mpc_every!r}")
+        if planning is None:
+            planning = default_planning(actuation, strategy)
         if planning not in PLANNING:
             raise ValueError(f"unknown planning {planning!r}: use one of {', '.join(PLANNING)}")
         if planning == "inline":
@@ -386,10 +421,13 @@ class BalanceController:
             self._last_plan_tick = ticks - 3  # the last tick the accelerations reach
         self.reset()
         if self.mpc is not None:
-            # Forked last, once everything the worker plans with is built.
-            self._planner = (InlinePlanner(self._make_plan) if planning == "inline" else
-                             BackgroundPlanner(self._make_plan, self._reset_reference, _PlanCodec(self),
-                                               self.plan_latency_ticks))  # fmt: skip
+            if planning == "inline":
+                self._planner = InlinePlanner(self._make_plan)
+            else:
+                _load_planning_kernels(arguments, self.torque_mode)
+                # Forked last, once everything the worker plans with is built.
+                self._planner = BackgroundPlanner(self._make_plan, self._reset_reference, _PlanCodec(self),
+                                                  self.plan_latency_ticks)  # fmt: skip
 
     def close(self) -> None:
         """End the background planner's worker process (nothing to do planning inline). The controller then plans

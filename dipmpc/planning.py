@@ -23,6 +23,8 @@ import multiprocessing
 import os
 import pickle
 import signal
+import time
+import traceback
 import weakref
 from collections.abc import Callable
 from typing import Any
@@ -78,7 +80,7 @@ class BackgroundPlanner:
     """
 
     def __init__(self, work, reset, codec: "PlanCodec", latency_ticks: int):
-        if "fork" not in multiprocessing.get_all_start_methods():
+        if not hasattr(os, "fork"):
             raise RuntimeError(
                 "planning='background' forks a worker process, which this platform cannot: use planning='inline'"
             )
@@ -87,10 +89,8 @@ class BackgroundPlanner:
         self._codec = codec
         self._pending = 0
         self._mailbox = mailbox = _Mailbox(codec.request_size)
-        context = multiprocessing.get_context("fork")
-        self._process = context.Process(target=_serve, args=(mailbox, work, reset, codec, os.getpid()), daemon=True,
-                                        name="dipmpc-planner")  # fmt: skip
-        self._process.start()
+        # Not a multiprocessing.Process: it would hold on to ``work`` (the controller) in this process.
+        self._process = _Worker(_serve, (mailbox, work, reset, codec, os.getpid()))
         self._finalizer = weakref.finalize(self, _stop, self._process, mailbox)
 
     @property
@@ -143,6 +143,42 @@ class BackgroundPlanner:
 
     # How long (s) a late answer is waited for before the worker is given up as stalled.
     stall_timeout_s = 2.0
+
+
+class _Worker:
+    """A forked child process running ``target(*arguments)``, with the part of :class:`multiprocessing.Process`'s
+    interface the planner needs."""
+
+    def __init__(self, target, arguments: tuple):
+        self.exitcode: int | None = None
+        self.pid = os.fork()
+        if self.pid == 0:  # the child: run the target, then end without the parent's exit handlers
+            code = 0
+            try:
+                target(*arguments)
+            except BaseException:
+                traceback.print_exc()
+                code = 1
+            finally:
+                os._exit(code)
+
+    def is_alive(self) -> bool:
+        if self.exitcode is not None:
+            return False
+        pid, status = os.waitpid(self.pid, os.WNOHANG)
+        if pid == 0:
+            return True
+        self.exitcode = os.waitstatus_to_exitcode(status)
+        return False
+
+    def kill(self) -> None:
+        if self.is_alive():
+            os.kill(self.pid, signal.SIGKILL)
+
+    def join(self, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while self.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.005)
 
 
 class PlanCodec:

@@ -145,7 +145,7 @@ def test_a_lightly_loaded_leg_holds_its_foot_where_the_ik_anchored_it():
 
 def test_between_plans_the_measured_pendulum_state_is_computed_when_read_and_is_the_ticks_own():
     robot = cached_robot("g1")
-    controller = BalanceController(robot, "full", mpc_every=5)
+    controller = BalanceController(robot, "full", mpc_every=5, planning="inline")
     _, commands = run(robot, controller, 0.3, push_n=[0.0, 40.0, 0.0], push_at_s=0.1)
     rng = np.random.default_rng(5)
     q, v = robot.q_standing.copy(), rng.normal(0.0, 0.2, robot.model.nv)
@@ -168,7 +168,7 @@ def test_the_sub_com_targets_of_a_plan_are_its_references_placed_on_the_robot():
     """The controller places a new plan's references for every tick until the next plan in one batch: each is what
     the plan's reference at that tick places through the inverse map."""
     robot = cached_robot("talos")
-    controller = BalanceController(robot, "full")
+    controller = BalanceController(robot, "full", planning="inline")
     rng = np.random.default_rng(2)
     state = robot.pendulum_state(robot.q_standing, rng.normal(0.0, 0.3, robot.model.nv))
     plan = controller.mpc.solve(state)

@@ -20,7 +20,7 @@ MPC_EVERY = 10
 def recorded_states(robot, ticks: int, push_n=(60.0, 0.0, 0.0)):
     """``(q, v)`` of a pushed robot under an inline controller, to feed other controllers the same states."""
     simulation = Simulation(robot)
-    with BalanceController(robot, "full") as controller:
+    with BalanceController(robot, "full", planning="inline") as controller:
         simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
         simulation.reset()
         simulation.push(np.asarray(push_n), 0.1)
@@ -37,7 +37,7 @@ def test_background_plans_are_the_inline_plans_taken_late(actuation):
     robot = cached_robot("talos")
     states = recorded_states(robot, 3 * MPC_EVERY + 5)
     latency = 3
-    inline = BalanceController(robot, "full", actuation=actuation)
+    inline = BalanceController(robot, "full", actuation=actuation, planning="inline")
     with BalanceController(robot, "full", actuation=actuation, planning="background",
                            plan_latency_ticks=latency) as background:  # fmt: skip
         inline_plans, taken = [], []
@@ -70,6 +70,14 @@ def test_a_plan_is_used_at_its_age_until_the_next_is_taken():
     # The first plan from tick 0 serves until tick 13, when the plan made at tick 10 arrives 4 ticks old.
     assert list(ticks[:16]) == list(range(14)) + [4, 5]
     assert ticks.max() == MPC_EVERY + 4 - 1
+
+
+def test_torque_actuation_plans_in_the_background_by_default_and_position_actuation_inline():
+    robot = cached_robot("g1")
+    with BalanceController(robot, "full") as torque, BalanceController(robot, "full", actuation="position") as position:
+        assert (torque.planning, torque.plan_latency_ticks) == ("background", 3)
+        assert (position.planning, position.plan_latency_ticks) == ("inline", 0)
+    assert BalanceController(robot, "com").planning == "inline"  # nothing to plan
 
 
 def test_background_planning_recovers_from_a_push_as_inline_does():
@@ -167,7 +175,8 @@ def test_reset_drops_a_pending_plan_and_starts_the_worker_over():
         ({"planning": "threaded"}, "unknown planning"),
         ({"planning": "background", "plan_latency_ticks": 0}, "plan_latency_ticks must be 1 to mpc_every"),
         ({"planning": "background", "plan_latency_ticks": MPC_EVERY + 1}, "plan_latency_ticks must be 1 to"),
-        ({"plan_latency_ticks": 3}, "plan_latency_ticks is for planning='background'"),
+        ({"planning": "inline", "plan_latency_ticks": 3}, "plan_latency_ticks is for planning='background'"),
+        ({"actuation": "position", "plan_latency_ticks": 3}, "plan_latency_ticks is for planning='background'"),
     ],
 )
 def test_bad_planning_options_are_named(options, message):

@@ -35,15 +35,15 @@ def test_a_push_seen_longer_than_an_impulse_is_planned_as_one_that_goes_on():
     robot = cached_robot("g1")
     controller = BalanceController(robot, "full")
     observer = controller.observer
-    state = controller.dynamics.update(robot.q_standing, np.zeros(robot.model.nv))
+    controller.dynamics.update(robot.q_standing, np.zeros(robot.model.nv))
     pendulum = controller.dynamics.pendulum_state()
     observer.force_n[:] = (20.0, 0.0, 0.0)
     observer.pushing = True
     observer.push_age_s = 0.04
-    assert controller._observed_pushes(state, pendulum)["sagittal"].ahead_s == pytest.approx(0.06)
+    assert controller._observed_pushes(pendulum, *controller._observed_push())["sagittal"].ahead_s == pytest.approx(0.06)
     assert controller._com_target_now()[0] == controller._standing_com[0]
     observer.push_age_s = controller.lasting_after_s + 1.0
-    assert math.isinf(controller._observed_pushes(state, pendulum)["sagittal"].ahead_s)
+    assert math.isinf(controller._observed_pushes(pendulum, *controller._observed_push())["sagittal"].ahead_s)
     # Fully leant in: against the force, by F h / (m g) with h the push's height above the soles.
     height_m = controller._standing_com_height_m + observer.push_height_above_com_m()
     lean = controller._com_target_now()[0] - controller._standing_com[0]

@@ -144,8 +144,7 @@ def run_trial(spec: PushTrialSpec) -> dict:
     result = run_push(
         robot, spec.strategy, spec.impulse_ns, spec.direction_deg, spec.duration_s, spec.arms_tied,
         settle_s=spec.settle_s, observe_s=spec.observe_s, simulation=simulation, actuation=spec.actuation,
-        controller_options=({"planning": spec.planning, "plan_latency_ticks": spec.plan_latency_ticks}
-                            if spec.planning != "inline" else None),  # fmt: skip
+        controller_options={"planning": spec.planning, "plan_latency_ticks": spec.plan_latency_ticks},
     )  # fmt: skip
     return result.as_dict()
 
@@ -246,9 +245,9 @@ def run_push_benchmark(
         actuation: ``"torque"`` or ``"position"`` for every robot; by default each robot's own
             (:func:`~dipmpc.controller.default_actuation`). ``com`` runs only in torque mode: its cells are left
             out for robots in position mode.
-        planning: Where each trial's controller runs its MPC (:mod:`dipmpc.planning`): ``"inline"`` or
-            ``"background"`` (a worker process per trial beside it, its plans taken ``plan_latency_ticks`` ticks
-            late, by default the controller's).
+        planning: Where each trial's controller runs its MPC (:mod:`dipmpc.planning`): ``"inline"`` (the
+            protocol's, whatever the controller's default) or ``"background"`` (a worker process per trial beside
+            it, its plans taken ``plan_latency_ticks`` ticks late, by default the controller's).
     """
     from .. import load_robot
     from ..sim import Simulation
