@@ -356,6 +356,8 @@ def print_deadlines(rows) -> None:
 
 def print_stages(rows) -> None:
     for row in rows:
+        if "stages" not in row:  # background planning: the MPC's stages run in the worker
+            continue
         print(f"\n{row['robot']} {row['actuation']}: stages of the loop (one instrumented run; µs; yardstick "
               f"{row['yardstick_us']:.1f} µs)")  # fmt: skip
         print(f"  {'stage':<38} {'calls':>6} {'median/call':>12} {'mean/tick':>10}")

@@ -380,13 +380,17 @@ class Humanoid:
         model, data = self.model, self.data
         q = self._check_configuration(q)
         v = self._zero_velocity if v is None else self._check_velocity(v)
-        # One pass: the placements and velocities of every joint, and every subtree's CoM and its velocity, each in
-        # its joint's frame (the whole body's, subtree 0, in the world's).
-        pin.centerOfMass(model, data, q, v, True)
-        waist = self.waist_joint_id
-        placement = data.oMi[waist]
-        return self.pendulum_state_from_motion(data, data.com[0], placement.act(data.com[waist]), data.vcom[0],
-                                               placement.rotation @ data.vcom[waist])  # fmt: skip
+        jacobian = pin.jacobianCenterOfMass(model, data, q, True)
+        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, self.waist_joint_id)
+        left, right = self.ankle_joint_ids
+        ankle_jacobian = pin.getJointJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)[:3]
+        ankle_jacobian += pin.getJointJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)[:3]
+        oMi = data.oMi
+        return self._pendulum_state(
+            data.com[0].tolist(), data.com[self.waist_joint_id].tolist(), (jacobian @ v).tolist(),
+            (upper_jacobian @ v).tolist(), oMi[left].translation.tolist(), oMi[right].translation.tolist(),
+            (ankle_jacobian @ v).tolist(), [oMi[j].translation.tolist() for j in self.hip_joint_ids],
+        )  # fmt: skip
 
     def pendulum_state_from_motion(self, data: pin.Data, com: np.ndarray, upper_com: np.ndarray,
                                    com_velocity: np.ndarray, upper_com_velocity: np.ndarray) -> PendulumState:  # fmt: skip
