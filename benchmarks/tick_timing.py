@@ -24,7 +24,13 @@ position ratio of mean ticks <= 1.0 for every robot. The deadline over all ticks
 robot: p99 <= 1.5x the median tick, mean tick <= 12x the yardstick; the table also gives the max and the shares of
 ticks over 1 ms and 2 ms.
 
-    python benchmarks/tick_timing.py [--robots talos g1] [--actuation both] [--runs 3] [--json FILE] [--stages]
+Planning inline and in the background take turns as well (``--planning both``, the default): in the background the
+tick that takes a plan is the "MPC tick". ``--paced`` starts each tick a period after the last, as a robot loop does;
+unpaced, the loop runs as fast as it can, and a background plan's few ticks of latency are less wall time than in a
+robot loop, so the taking tick may wait for it.
+
+    python benchmarks/tick_timing.py [--robots talos g1] [--actuation both] [--planning both] [--paced] [--runs 3]
+                                     [--json FILE] [--stages]
 
 ``--stages`` adds one instrumented run per robot and actuation that times each stage of a tick.
 """

@@ -21,7 +21,6 @@ numeric state: it holds a safe command and says so in the status.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import os

@@ -84,8 +84,8 @@ def test_background_planning_recovers_from_a_push_as_inline_does():
     robot = cached_robot("talos")
     simulation = Simulation(robot)
     outcomes = {}
-    for planning in ("inline", "background"):
-        with BalanceController(robot, "full", planning=planning) as controller:
+    for where in ("inline", "background"):
+        with BalanceController(robot, "full", planning=where) as controller:
             simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
             simulation.reset()
             start = robot.com(robot.q_standing)
@@ -97,7 +97,7 @@ def test_background_planning_recovers_from_a_push_as_inline_does():
                 command = controller.step(simulation.q, simulation.v)
                 simulation.step(command.tau_ff, command.q_ref, command.v_ref)
                 largest = max(largest, abs(robot.com(simulation.q)[0] - start[0]))
-        outcomes[planning] = (simulation.fallen or simulation.stepped, largest)
+        outcomes[where] = (simulation.fallen or simulation.stepped, largest)
     assert not outcomes["inline"][0] and not outcomes["background"][0]
     # Plans 5 ticks late move the CoM by about as much as plans used at once.
     assert outcomes["background"][1] == pytest.approx(outcomes["inline"][1], rel=0.2)
