@@ -1,6 +1,7 @@
 """Background planning: the MPC in a worker process, its plans taken a fixed number of ticks late and used shifted
 to their age; the same plans as inline, a safe tick when the worker fails or dies."""
 
+import os
 import pickle
 import time
 
@@ -103,19 +104,30 @@ def test_background_planning_recovers_from_a_push_as_inline_does():
     assert outcomes["background"][1] == pytest.approx(outcomes["inline"][1], rel=0.2)
 
 
-def test_a_failing_plan_holds_that_tick_and_the_next_plan_goes_on(monkeypatch):
-    robot = cached_robot("g1")
+def misbehave_in_the_workers_second_plan(monkeypatch, action) -> None:
+    """Make the second plan of every worker process forked from now on run ``action`` first (the worker is a fork:
+    it plans with the class as it is when the controller is built; this process plans as before)."""
+    parent = os.getpid()
     calls = {"count": 0}
     make_plan = BalanceController._make_plan
 
-    def fails_second(self, *arguments):
-        calls["count"] += 1
-        if calls["count"] == 2:
-            raise ValueError("a plan that cannot be made")
+    def patched(self, *arguments):
+        if os.getpid() != parent:
+            calls["count"] += 1
+            if calls["count"] == 2:
+                action()
         return make_plan(self, *arguments)
 
-    # The worker is a fork: it plans with the class as it is when the controller is built.
-    monkeypatch.setattr(BalanceController, "_make_plan", fails_second)
+    monkeypatch.setattr(BalanceController, "_make_plan", patched)
+
+
+def test_a_failing_plan_holds_that_tick_and_the_next_plan_goes_on(monkeypatch):
+    robot = cached_robot("g1")
+
+    def fail():
+        raise ValueError("a plan that cannot be made")
+
+    misbehave_in_the_workers_second_plan(monkeypatch, fail)
     with BalanceController(robot, "full", planning="background", plan_latency_ticks=2) as controller:
         q, v = robot.q_standing, np.zeros(robot.model.nv)
         commands = [controller.step(q, v) for _ in range(3 * MPC_EVERY)]
@@ -198,16 +210,7 @@ def test_packed_arrays_come_back_with_their_shapes():
 
 def test_a_stalled_worker_is_given_up_and_the_controller_plans_inline(monkeypatch):
     robot = cached_robot("g1")
-    calls = {"count": 0}
-    make_plan = BalanceController._make_plan
-
-    def stalls_second(self, *arguments):
-        calls["count"] += 1
-        if calls["count"] == 2:
-            time.sleep(30.0)
-        return make_plan(self, *arguments)
-
-    monkeypatch.setattr(BalanceController, "_make_plan", stalls_second)
+    misbehave_in_the_workers_second_plan(monkeypatch, lambda: time.sleep(30.0))
     controller = BalanceController(robot, "full", planning="background", plan_latency_ticks=2)
     controller._planner.stall_timeout_s = 0.3
     process = controller._planner._process
