@@ -37,7 +37,7 @@ PLANNING = ("inline", "background")
 
 
 class PlannerStopped(RuntimeError):
-    """The worker process that plans in the background stopped (it died, or its pipe broke)."""
+    """The worker process that plans in the background stopped: it died, or did not answer in time."""
 
 
 class InlinePlanner:
@@ -93,16 +93,11 @@ class BackgroundPlanner:
         self._process = _Worker(_serve, (mailbox, work, reset, codec, os.getpid()))
         self._finalizer = weakref.finalize(self, _stop, self._process, mailbox)
 
-    @property
-    def alive(self) -> bool:
-        return self._process.is_alive()
-
     def request(self, *arguments) -> None:
         """Ask for a plan (at most one at a time: :meth:`collect` it before the next)."""
         if self._pending:
             raise RuntimeError("a plan is still being made: collect it before asking for the next")
-        if not self._process.is_alive():
-            raise PlannerStopped(f"the planning process stopped (exit code {self._process.exitcode})")
+        # A worker that died is noticed when the answer is waited for (a check here would cost a system call).
         mailbox = self._mailbox
         self._codec.write_request(arguments, mailbox.request)
         mailbox.post(_PLAN)
