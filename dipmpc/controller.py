@@ -636,10 +636,7 @@ class BalanceController:
             # The reference motion: the IK moves the reference configuration with the plan (as in position mode),
             # one step over the plan's period.
             positions, _, step_rates, _ = planned.sub_coms
-            robot = self.robot
-            com, upper = pendulum.com_m, pendulum.upper_com_m
-            lower = (robot.total_mass_kg * com - robot.upper_mass_kg * upper) / robot.lower_mass_kg
-            measured = np.array([lower, upper])
+            measured = np.array([pendulum.lower_com_m, pendulum.upper_com_m])
             velocities = step_rates[0] + self.tracking_gain_1_s * (positions[0] - measured)
             start = self._configuration_ref
             reference = self.ik.solve(start, None, None, velocities[0], velocities[1])
