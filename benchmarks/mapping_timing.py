@@ -1,7 +1,8 @@
 """Time of the body-to-pendulum map, ``Humanoid.pendulum_state(q, v)``, per robot.
 
 Beside it, in the same run, Pinocchio's ``jacobianCenterOfMass`` alone (the floor of the map's cost), so the
-ratio is comparable across machines. Target (``TARGET_US``): talos median <= 30 µs.
+ratio is comparable across machines. Target (``TARGET_RATIO``): the map's median within 5 times
+``jacobianCenterOfMass``'s, for every robot.
 
     python benchmarks/mapping_timing.py [--robots talos g1 icub] [--json FILE]
 """
@@ -21,8 +22,9 @@ from timing import time_calls  # noqa: E402
 import dipmpc  # noqa: E402
 from dipmpc.atomic import write_json_atomic  # noqa: E402
 
-# The map runs every tick: 3 % of the 1 ms tick.
-TARGET_US = {"talos": 30.0}
+# The map needs the CoM and its Jacobian, one subtree's and the ankles', and a few joint placements: a few
+# jacobianCenterOfMass calls' worth of work.
+TARGET_RATIO = 5.0
 
 
 def main(argv=None) -> int:
@@ -47,11 +49,11 @@ def main(argv=None) -> int:
             "batch_spread_us": [mapping["min_us"], mapping["max_us"]],
             "jacobian_com_median_us": floor["median_us"],
             "ratio_to_jacobian_com": mapping["median_us"] / floor["median_us"],
-            "target_us": TARGET_US.get(name),
+            "target_ratio": TARGET_RATIO,
         })  # fmt: skip
     print(f"{'robot':<7} {'nv':>3} {'median µs':>10} {'p99 µs':>8} {'batches µs':>14} {'jacobianCoM µs':>15} {'ratio':>6} {'target':>7}")
     for row in rows:
-        target = "-" if row["target_us"] is None else f"<= {row['target_us']:.0f}"
+        target = f"<= {row['target_ratio']:g}"
         spread = f"{row['batch_spread_us'][0]:.1f}-{row['batch_spread_us'][1]:.1f}"
         print(
             f"{row['robot']:<7} {row['nv']:>3} {row['median_us']:>10.1f} {row['p99_us']:>8.1f} {spread:>14} "
@@ -60,7 +62,7 @@ def main(argv=None) -> int:
     if args.json:
         write_json_atomic(args.json, rows)
         print(f"wrote {args.json}")
-    missed = [r["robot"] for r in rows if r["target_us"] is not None and r["median_us"] > r["target_us"]]
+    missed = [r["robot"] for r in rows if r["ratio_to_jacobian_com"] > r["target_ratio"]]
     if missed:
         print(f"target missed for {missed}")
     return 0

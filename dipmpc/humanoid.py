@@ -17,7 +17,9 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigurationError
-from .mapping import PendulumState, PlanarState, planar_state
+from .mapping import (
+    BOTH_PLANES_VALUES, PLANAR_VALUES, PendulumState, PlanarState, map_both_planes, map_both_planes_from_jacobians,
+)
 from .pendulum import PendulumParameters
 from .robot_config import RobotConfig, example_robot_data_dir
 from .urdf import UrdfDescription, read_urdf
@@ -91,8 +93,10 @@ class Humanoid:
         self.lower_mass_kg = self.total_mass_kg - self.upper_mass_kg
         self.q_standing = self._standing_posture()
         self.pendulum_parameters = {plane: self._pendulum_parameters(plane) for plane in PLANES}
-        self._l1_m = self.pendulum_parameters["sagittal"].l1_m
-        self._l2_m = self.pendulum_parameters["sagittal"].l2_m
+        # The map's constants, and the buffer it writes into (read out into a new state at once).
+        self._map_constants = (self.total_mass_kg / self.lower_mass_kg, self.upper_mass_kg / self.lower_mass_kg,
+                               self.pendulum_parameters["sagittal"].l1_m, self.pendulum_parameters["sagittal"].l2_m)
+        self._map_values = np.empty(BOTH_PLANES_VALUES)
 
     # --- structure -------------------------------------------------------------------------------------------
 
@@ -380,17 +384,18 @@ class Humanoid:
         model, data = self.model, self.data
         q = self._check_configuration(q)
         v = self._zero_velocity if v is None else self._check_velocity(v)
-        jacobian = pin.jacobianCenterOfMass(model, data, q, True)
-        upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, self.waist_joint_id)
-        left, right = self.ankle_joint_ids
-        ankle_jacobian = pin.getJointJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED)[:3]
-        ankle_jacobian += pin.getJointJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED)[:3]
-        oMi = data.oMi
-        return self._pendulum_state(
-            data.com[0].tolist(), data.com[self.waist_joint_id].tolist(), (jacobian @ v).tolist(),
-            (upper_jacobian @ v).tolist(), oMi[left].translation.tolist(), oMi[right].translation.tolist(),
-            (ankle_jacobian @ v).tolist(), [oMi[j].translation.tolist() for j in self.hip_joint_ids],
+        com_jacobian = pin.jacobianCenterOfMass(model, data, q, True)
+        (left, right), (hip_left, hip_right), waist, oMi, com = self.ankle_joint_ids, self.hip_joint_ids, \
+            self.waist_joint_id, data.oMi, data.com  # fmt: skip
+        # Copies: Pinocchio's CoM vectors are views into its data, which the next pass overwrites.
+        whole, upper, values = com[0].copy(), com[waist].copy(), self._map_values
+        map_both_planes_from_jacobians(
+            whole, upper, com_jacobian, pin.getJacobianSubtreeCenterOfMass(model, data, waist),
+            pin.getJointJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED),
+            pin.getJointJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED), v, oMi[left].translation,
+            oMi[right].translation, oMi[hip_left].translation, oMi[hip_right].translation, *self._map_constants, values,
         )  # fmt: skip
+        return self._pendulum_state(values, whole, upper)
 
     def pendulum_state_from_motion(self, data: pin.Data, com: np.ndarray, upper_com: np.ndarray,
                                    com_velocity: np.ndarray, upper_com_velocity: np.ndarray) -> PendulumState:  # fmt: skip
@@ -398,38 +403,24 @@ class Humanoid:
         this robot's model whose joint placements and velocities a forward pass at ``q, v`` has filled
         (``data.oMi``, ``data.v``), and the whole and upper CoMs' positions (3, m) and velocities (3, m/s), world
         axes. The same map as :meth:`pendulum_state`, without its own pass over the model."""
-        left, right = self.ankle_joint_ids
-        oMi, velocities = data.oMi, data.v
+        (left, right), (hip_left, hip_right) = self.ankle_joint_ids, self.hip_joint_ids
+        oMi, velocities, values = data.oMi, data.v, self._map_values
+        ankle_left, ankle_right = oMi[left], oMi[right]
         # The ankle joints' origins' velocities in world axes: their placements' rotations turn the local ones.
-        ankle_rate = oMi[left].rotation @ velocities[left].linear + oMi[right].rotation @ velocities[right].linear
-        return self._pendulum_state(
-            com.tolist(), upper_com.tolist(), com_velocity.tolist(), upper_com_velocity.tolist(),
-            oMi[left].translation.tolist(), oMi[right].translation.tolist(), ankle_rate.tolist(),
-            [oMi[j].translation.tolist() for j in self.hip_joint_ids],
+        ankle_rate = ankle_left.rotation @ velocities[left].linear + ankle_right.rotation @ velocities[right].linear
+        map_both_planes(
+            com, upper_com, com_velocity, upper_com_velocity, ankle_left.translation, ankle_right.translation,
+            ankle_rate, oMi[hip_left].translation, oMi[hip_right].translation, *self._map_constants, values,
         )  # fmt: skip
+        return self._pendulum_state(values, np.array(com, dtype=float), np.array(upper_com, dtype=float))
 
-    def _pendulum_state(self, com, upper, com_rate, upper_rate, ankle_left, ankle_right, ankle_rate_sum, hips
-                        ) -> PendulumState:  # fmt: skip
-        """The map from the whole and upper CoMs, the ankle joints' origins and the hip joints' origins (plain lists,
-        world axes) and the rates of the first three (the ankles' summed) onto both planes' pendulum."""
-        (hip_left, hip_right), ankle_rate = hips, ankle_rate_sum
-        mass_ratio, upper_ratio = self.total_mass_kg / self.lower_mass_kg, self.upper_mass_kg / self.lower_mass_kg
-        lower = [mass_ratio * c - upper_ratio * u for c, u in zip(com, upper)]
-        lower_rate = [mass_ratio * c - upper_ratio * u for c, u in zip(com_rate, upper_rate)]
-        planes = [
-            planar_state(
-                (0.5 * (ankle_left[axis] + ankle_right[axis]), 0.5 * (ankle_left[2] + ankle_right[2])),
-                (0.5 * ankle_rate[axis], 0.5 * ankle_rate[2]),
-                (lower[axis], lower[2]), (lower_rate[axis], lower_rate[2]),
-                (upper[axis], upper[2]), (upper_rate[axis], upper_rate[2]),
-                (0.5 * (hip_left[axis] + hip_right[axis]), 0.5 * (hip_left[2] + hip_right[2])),
-                self._l1_m, self._l2_m,
-            )  # fmt: skip
-            for axis in (0, 1)
-        ]
+    def _pendulum_state(self, values: np.ndarray, com: np.ndarray, upper_com: np.ndarray) -> PendulumState:
+        """The state that :func:`~dipmpc.mapping.map_both_planes` wrote into ``values``, with the whole and upper
+        CoMs it was computed from (arrays this state may keep)."""
+        numbers = values.tolist()
         return PendulumState(
-            planes[0], planes[1], np.array(com), np.array(lower), np.array(upper), self.lower_mass_kg,
-            self.upper_mass_kg,
+            PlanarState(*numbers[:PLANAR_VALUES]), PlanarState(*numbers[PLANAR_VALUES : 2 * PLANAR_VALUES]), com,
+            values[2 * PLANAR_VALUES :].copy(), upper_com, self.lower_mass_kg, self.upper_mass_kg,
         )  # fmt: skip
 
     def sub_coms_from_pendulum(

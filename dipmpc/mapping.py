@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .jit import njit
+
 
 @dataclass(frozen=True, slots=True)
 class PlanarState:
@@ -139,31 +141,92 @@ class PendulumState:
         raise ValueError(f"unknown plane {name!r}: use 'sagittal' or 'frontal'")
 
 
+# A planar state's fields as numbers, in PlanarState's order.
+PLANAR_VALUES = 14
+# What map_both_planes writes: the sagittal state's fields, the frontal one's, then the lower CoM (m, world axes).
+BOTH_PLANES_VALUES = 2 * PLANAR_VALUES + 3
+
+
 def planar_state(
     ankle, ankle_rate, lower_com, lower_com_rate, upper_com, upper_com_rate, hip_point, l1_m, l2_m
 ) -> PlanarState:
     """Map planar points ``(horizontal, vertical)`` and their rates onto the pendulum (see the module docstring)."""
-    a_h, a_v = ankle
-    va_h, va_v = ankle_rate
-    r1_h, r1_v = lower_com[0] - a_h, lower_com[1] - a_v
-    w1_h, w1_v = lower_com_rate[0] - va_h, lower_com_rate[1] - va_v
+    values = np.empty(PLANAR_VALUES)
+    _planar_map(
+        values, 0, float(ankle[0]), float(ankle[1]), float(ankle_rate[0]), float(ankle_rate[1]),
+        float(lower_com[0]), float(lower_com[1]), float(lower_com_rate[0]), float(lower_com_rate[1]),
+        float(upper_com[0]), float(upper_com[1]), float(upper_com_rate[0]), float(upper_com_rate[1]),
+        float(hip_point[0]), float(hip_point[1]), float(l1_m), float(l2_m),
+    )  # fmt: skip
+    return PlanarState(*values.tolist())
+
+
+@njit
+def _planar_map(out, offset, a_h, a_v, va_h, va_v, c1_h, c1_v, vc1_h, vc1_v, c2_h, c2_v, vc2_h, vc2_v, hip_h, hip_v,
+                l1_m, l2_m):  # fmt: skip
+    """The map in one plane (the module docstring's formulas and their rates), written into ``out[offset:]`` in
+    :class:`PlanarState`'s field order."""
+    r1_h, r1_v = c1_h - a_h, c1_v - a_v
+    w1_h, w1_v = vc1_h - va_h, vc1_v - va_v
     d1 = math.hypot(r1_h, r1_v)
-    theta1 = math.atan2(r1_h, r1_v)
     dtheta1 = (r1_v * w1_h - r1_h * w1_v) / (d1 * d1)
-    dd1 = (r1_h * w1_h + r1_v * w1_v) / d1
     sin1, cos1 = r1_h / d1, r1_v / d1
     top_h, top_v = a_h + l1_m * sin1, a_v + l1_m * cos1
-    vtop_h, vtop_v = va_h + l1_m * cos1 * dtheta1, va_v - l1_m * sin1 * dtheta1
-    r2_h, r2_v = upper_com[0] - top_h, upper_com[1] - top_v
-    w2_h, w2_v = upper_com_rate[0] - vtop_h, upper_com_rate[1] - vtop_v
+    r2_h, r2_v = c2_h - top_h, c2_v - top_v
+    w2_h, w2_v = vc2_h - (va_h + l1_m * cos1 * dtheta1), vc2_v - (va_v - l1_m * sin1 * dtheta1)
     d2 = math.hypot(r2_h, r2_v)
-    theta2 = math.atan2(r2_h, r2_v)
-    dtheta2 = (r2_v * w2_h - r2_h * w2_v) / (d2 * d2)
-    dd2 = (r2_h * w2_h + r2_v * w2_v) / d2
-    return PlanarState(
-        theta1, theta2, d1, d2, dtheta1, dtheta2, dd1, dd2, l1_m, l2_m, a_h, a_v,
-        hip_point[0] - top_h, hip_point[1] - top_v,
-    )  # fmt: skip
+    out[offset] = math.atan2(r1_h, r1_v)
+    out[offset + 1] = math.atan2(r2_h, r2_v)
+    out[offset + 2] = d1
+    out[offset + 3] = d2
+    out[offset + 4] = dtheta1
+    out[offset + 5] = (r2_v * w2_h - r2_h * w2_v) / (d2 * d2)
+    out[offset + 6] = (r1_h * w1_h + r1_v * w1_v) / d1
+    out[offset + 7] = (r2_h * w2_h + r2_v * w2_v) / d2
+    out[offset + 8] = l1_m
+    out[offset + 9] = l2_m
+    out[offset + 10] = a_h
+    out[offset + 11] = a_v
+    out[offset + 12] = hip_h - top_h
+    out[offset + 13] = hip_v - top_v
+
+
+@njit
+def map_both_planes(com, upper_com, com_rate, upper_com_rate, ankle_left, ankle_right, ankle_rate_sum, hip_left,
+                    hip_right, total_over_lower, upper_over_lower, l1_m, l2_m, out):  # fmt: skip
+    """Both planes' pendulum from the whole and upper CoMs, the ankle and hip joints' origins (3, m, world axes),
+    the CoMs' rates and the two ankles' summed rate (3, m/s), into ``out`` (:data:`BOTH_PLANES_VALUES`): the lower
+    CoM is the whole minus the upper, weighted by the masses' ratios to the lower mass."""
+    for axis in range(3):
+        out[2 * PLANAR_VALUES + axis] = total_over_lower * com[axis] - upper_over_lower * upper_com[axis]
+    lower = out[2 * PLANAR_VALUES :]
+    for axis in range(2):
+        _planar_map(
+            out, PLANAR_VALUES * axis,
+            0.5 * (ankle_left[axis] + ankle_right[axis]), 0.5 * (ankle_left[2] + ankle_right[2]),
+            0.5 * ankle_rate_sum[axis], 0.5 * ankle_rate_sum[2],
+            lower[axis], lower[2],
+            total_over_lower * com_rate[axis] - upper_over_lower * upper_com_rate[axis],
+            total_over_lower * com_rate[2] - upper_over_lower * upper_com_rate[2],
+            upper_com[axis], upper_com[2], upper_com_rate[axis], upper_com_rate[2],
+            0.5 * (hip_left[axis] + hip_right[axis]), 0.5 * (hip_left[2] + hip_right[2]), l1_m, l2_m,
+        )  # fmt: skip
+
+
+@njit
+def map_both_planes_from_jacobians(com, upper_com, com_jacobian, upper_jacobian, ankle_jacobian_left,
+                                   ankle_jacobian_right, v, ankle_left, ankle_right, hip_left, hip_right,
+                                   total_over_lower, upper_over_lower, l1_m, l2_m, out):  # fmt: skip
+    """:func:`map_both_planes` with the rates from the CoMs' Jacobians (3 x nv) and the ankle joints' (their first
+    three rows, world axes) times the velocity ``v`` (nv)."""
+    rates = np.zeros((3, 3))
+    for row in range(3):
+        for column in range(v.shape[0]):
+            rates[0, row] += com_jacobian[row, column] * v[column]
+            rates[1, row] += upper_jacobian[row, column] * v[column]
+            rates[2, row] += (ankle_jacobian_left[row, column] + ankle_jacobian_right[row, column]) * v[column]
+    map_both_planes(com, upper_com, rates[0], rates[1], ankle_left, ankle_right, rates[2], hip_left, hip_right,
+                    total_over_lower, upper_over_lower, l1_m, l2_m, out)  # fmt: skip
 
 
 def planar_sub_coms(theta1, theta2, d1, d2, l1, ankle_h, ankle_v):

@@ -105,3 +105,33 @@ def test_pendulum_parameters_describe_the_standing_robot(robot):
     assert 0.2 < state.sagittal.k2 < 0.8
     assert abs(state.sagittal.theta1_rad) < 0.15
     assert abs(state.frontal.theta1_rad) < 0.02
+
+
+def test_a_state_keeps_its_values_when_the_robot_is_mapped_again(robot):
+    # The map writes into buffers it reuses and reads Pinocchio's CoMs, which the next pass overwrites.
+    rng = np.random.default_rng(5)
+    q, other = random_configuration(robot, rng), random_configuration(robot, rng)
+    state = robot.pendulum_state(q)
+    kept = (state.com_m.copy(), state.lower_com_m.copy(), state.upper_com_m.copy(), state.sagittal.q, state.frontal.q)
+    robot.pendulum_state(other, rng.normal(0.0, 0.5, robot.model.nv))
+    again = (state.com_m, state.lower_com_m, state.upper_com_m, state.sagittal.q, state.frontal.q)
+    for before, after in zip(kept, again):
+        assert np.array_equal(before, after)
+    assert np.linalg.norm(state.com_m - robot.com(other)) > 1e-6
+
+
+def test_torque_loop_map_equals_the_map_from_the_configuration(robot):
+    rng = np.random.default_rng(6)
+    q, v = random_configuration(robot, rng), rng.normal(0.0, 0.5, robot.model.nv)
+    # The torque loop's pass: joint placements and velocities, and the CoMs in world axes from their Jacobians.
+    data, com_data = robot.model.createData(), robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q, v)
+    com_jacobian = pin.jacobianCenterOfMass(robot.model, com_data, q, True)
+    upper_jacobian = pin.getJacobianSubtreeCenterOfMass(robot.model, com_data, robot.waist_joint_id)
+    com, upper = com_data.com[0].copy(), com_data.com[robot.waist_joint_id].copy()
+    from_motion = robot.pendulum_state_from_motion(data, com, upper, com_jacobian @ v, upper_jacobian @ v)
+    direct = robot.pendulum_state(q, v)
+    for plane in ("sagittal", "frontal"):
+        assert np.allclose(from_motion.plane(plane).q, direct.plane(plane).q, atol=1e-12, rtol=0)
+        assert np.allclose(from_motion.plane(plane).dq, direct.plane(plane).dq, atol=1e-9, rtol=0)
+    assert np.allclose(from_motion.lower_com_m, direct.lower_com_m, atol=1e-12, rtol=0)
