@@ -22,7 +22,9 @@ from conftest import cached_robot
 
 from dipmpc.bounds import ankle_bound_ns, direction_plane, push_geometry
 from dipmpc.limits import planar_limits
-from dipmpc.mpc import CONFIGURATIONS, PLANES, SLACK_TOLERANCE, STRATEGIES, BalanceMPC, PlanarMPC, PlanStatus
+from dipmpc.mpc import (
+    CONFIGURATIONS, PLANES, SLACK_TOLERANCE, STRATEGIES, BalanceMPC, DisturbanceObserver, PlanarMPC, PlanStatus,
+)
 from dipmpc.pendulum import ReconfigurablePendulum, compiled_push_forces, forces_and_reaction
 from dipmpc.template import Push, TemplateSimulator
 
@@ -699,6 +701,36 @@ def test_the_observer_ages_a_push_while_it_lasts():
             assert age == pytest.approx(t), (t, age)
         elif t > PUSH_DURATION_S + 1.5 * CONTROL_PERIOD_S:
             assert age == 0.0, (t, age)
+
+
+@pytest.mark.parametrize("robot_name, direction", CASES)
+def test_the_observer_sees_a_push_at_its_height(robot_name, direction):
+    """A push is seen at its moment about the pivot to 1 %, and one clearly above the hip (on the trunk) at its
+    force and height too; none as none. One control period of the template under held inputs."""
+    c = case(robot_name, direction)
+    pendulum = c.pendulum
+    rng = np.random.default_rng(7)
+    hip_height = c.params.l1_m * math.cos(c.nominal_q[0])
+    for height in (c.com_height_m, hip_height + 0.3, hip_height + 0.6, 0.5 * hip_height):
+        for force in (0.0, 150.0 * c.sign, -400.0 * c.sign):
+            q = c.nominal_q + np.concatenate([rng.uniform(-0.1, 0.1, 2), rng.uniform(-0.01, 0.01, 2)])
+            dq = rng.normal(0.0, 0.2, 4)
+            inputs = pendulum.inverse_dynamics(c.nominal_q, np.zeros(4), np.zeros(4)) + rng.normal(0.0, 5.0, 4)
+            simulator = TemplateSimulator(pendulum, c.limits, dt_s=CONTROL_PERIOD_S / 50)
+            observer = DisturbanceObserver(pendulum, CONTROL_PERIOD_S)
+            observer.update(q, dq)
+            observer.applied(inputs)
+            after_q, after_dq = q, dq
+            for _ in range(50):
+                after_q, after_dq = simulator._rk4(after_q, after_dq, inputs, force, height)
+            estimate = observer.update(after_q, after_dq)
+            if not force:
+                assert estimate == 0.0
+                continue
+            assert estimate * observer.push_height_m == pytest.approx(force * height, rel=0.01), (height, force)
+            if (height - hip_height) / height >= 2 * observer.upper_rod_share:
+                assert estimate == pytest.approx(force, rel=0.01), (height, force)
+                assert observer.push_height_m == pytest.approx(height, rel=0.01), (height, force)
 
 
 @pytest.mark.parametrize("strategy", ["hip", "full"])

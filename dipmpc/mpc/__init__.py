@@ -315,10 +315,10 @@ class PlanarMPC:
     def control(self, q, dq) -> np.ndarray:
         """Plan, then return the inputs ``u = (τ1, τ2, f1, f2)`` that realise it on the nonlinear pendulum.
 
-        A :class:`DisturbanceObserver` estimates the external push from the last control period. The
-        commanded accelerations are the plan's first ones plus a stiff PD pulling the state onto the plan's
-        subspace (the coordinates the strategy freezes, which a push may have moved), turned into inputs by the
-        nonlinear inverse dynamics at the actual state.
+        A :class:`DisturbanceObserver` estimates the external push, its force and its height, from the last
+        control period; the plan expects it there. The commanded accelerations are the plan's first ones plus a
+        stiff PD pulling the state onto the plan's subspace (the coordinates the strategy freezes, which a push may
+        have moved), turned into inputs by the nonlinear inverse dynamics at the actual state.
         """
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
@@ -330,9 +330,10 @@ class PlanarMPC:
         ahead = 0.0
         if force and self.push_duration_s is not None:
             ahead = max(0.0, self.push_duration_s - self.observer.push_age_s)
-        plan = self.solve(q, dq, force, servo, ahead)
+        height = self.observer.push_height_m
+        plan = self.solve(q, dq, force, servo, ahead, height if force else None)
         command = plan.first_acceleration + servo
-        push = self.pendulum.push_forces(q, force, self.pendulum.com(q)[1]) if force else None
+        push = self.pendulum.push_forces(q, force, height) if force else None
         inputs = self.pendulum.inverse_dynamics(q, dq, command, push)
         self.observer.applied(inputs)
         return inputs
@@ -354,30 +355,41 @@ class PlanarMPC:
 
 
 class DisturbanceObserver:
-    """Estimate a horizontal push on the pendulum from how its motion departs from the model.
+    """Estimate a horizontal push on the pendulum, its force and its height, from how its motion departs from the
+    model.
 
     Between two calls the inputs were constant; the generalised force the model cannot explain,
-    ``f = M q̈ + b - S u`` with ``q̈`` the finite difference of the rates, is attributed to a horizontal force at
-    the CoM's height (least squares). Estimates below ``threshold_n`` count as none (model noise).
-    ``push_age_s`` is how long (s) the push estimated now has been going on: it began during the period before it
-    was first seen.
+    ``f = M q̈ + b - S u`` with ``q̈`` the finite difference of the rates, is a horizontal force's. Above rod 1's top
+    (the hip) a force ``F`` at height ``h`` above the pivot gives ``f_θ1 = F l1 cos θ1`` and
+    ``f_θ2 = F (h - l1 cos θ1)``, so both are read off: ``F = f_θ1 / (l1 cos θ1)``, ``F h = f_θ1 + f_θ2``. On rod 1 a
+    force gives its moment about the pivot only, ``f_θ1 = F h``, and the force is taken at the CoM's height (at the
+    hip's, where the CoM is above it). The push counts as above the hip when ``f_θ2`` carries at least
+    ``upper_rod_share`` of the moment. Estimates below ``threshold_n``
+    count as none (model noise). ``push_age_s`` is how long (s) the push estimated now has been going on: it began
+    during the period before it was first seen; ``push_height_m`` is its height above the pivot (m; the CoM's when
+    there is none).
     """
 
-    def __init__(self, pendulum: ReconfigurablePendulum, period_s: float, threshold_n: float = 5.0):
+    def __init__(self, pendulum: ReconfigurablePendulum, period_s: float, threshold_n: float = 5.0,
+                 upper_rod_share: float = 0.05):  # fmt: skip
         self.pendulum = pendulum
         self.period_s = period_s
         self.threshold_n = threshold_n
+        self.upper_rod_share = upper_rod_share
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         self._inputs: np.ndarray | None = None
         self.push_age_s = 0.0
+        self.push_height_m = math.nan
 
     def reset(self) -> None:
         self._previous, self._inputs = None, None
         self.push_age_s = 0.0
+        self.push_height_m = math.nan
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> float:
-        """The force (N) acting now, estimated from the state change since the last call."""
-        force = 0.0
+        """The force (N) acting now, estimated from the state change since the last call (its height in
+        :attr:`push_height_m`)."""
+        force, height = 0.0, float(self.pendulum.com(q)[1])
         if self._previous is not None and self._inputs is not None:
             q_before, dq_before = self._previous
             ddq = (dq - dq_before) / self.period_s
@@ -385,10 +397,22 @@ class DisturbanceObserver:
             pendulum = self.pendulum
             unexplained = (pendulum.mass_matrix(middle_q) @ ddq + pendulum.bias(middle_q, middle_dq)
                            - ACTUATION @ self._inputs)  # fmt: skip
-            direction = pendulum.push_forces(middle_q, 1.0, pendulum.com(middle_q)[1])
-            estimate = float(direction @ unexplained / (direction @ direction))
-            force = estimate if abs(estimate) > self.threshold_n and math.isfinite(estimate) else 0.0
+            lower, upper = float(unexplained[0]), float(unexplained[1])
+            moment = lower + upper
+            hip_height = pendulum.params.l1_m * math.cos(middle_q[0])
+            if lower * upper > 0.0 and upper / moment >= self.upper_rod_share and hip_height > 0.0:
+                estimate = lower / hip_height
+                height = moment / estimate
+            else:
+                # Rod 1's moment only: the force at the CoM's height, or at the hip where the CoM is above it.
+                height = min(float(pendulum.com(middle_q)[1]), hip_height)
+                estimate = moment / height
+            if abs(estimate) > self.threshold_n and math.isfinite(estimate) and math.isfinite(height):
+                force = estimate
+            else:
+                height = float(self.pendulum.com(q)[1])
         self.push_age_s = self.push_age_s + self.period_s if force else 0.0
+        self.push_height_m = height
         self._previous = (q.copy(), dq.copy())
         return force
 
