@@ -63,6 +63,13 @@ def check_solution(dynamics, result, targets, tolerance=1e-6):
     axis_friction = dynamics.contacts.axis_friction_coefficient
     assert np.all(forces[:, 2] >= -tolerance)
     assert np.all(np.abs(forces[:, :2]) <= axis_friction * forces[:, 2:3] + tolerance)
+    # Each sole's least load is carried straight down, a quarter at each corner: its sideways force within the
+    # friction of its load above the least one.
+    least = dynamics.contacts.min_normal_force_n
+    assert np.all(forces[:, 2] >= least / 4 - tolerance)
+    for sole in range(2):
+        total = forces[4 * sole : 4 * sole + 4].sum(axis=0)
+        assert np.all(np.abs(total[:2]) <= axis_friction * (total[2] - least) + tolerance)
     corners = dynamics.contacts.corners_m
     for sole in range(2):
         load = forces[4 * sole : 4 * sole + 4, 2]
@@ -125,6 +132,28 @@ def test_the_closed_form_is_proxqps_optimum():
     assert solved_in_closed_form >= 8
 
 
+@pytest.mark.parametrize("robot_name", ["talos", "g1"])
+def test_a_sole_the_push_unloads_is_asked_for_no_sideways_force(robot_name):
+    """Pushed sideways hard, the QP leaves the trailing sole its least load only, and that sole no friction: should
+    the ground not bear the few newtons, the foot misses no sideways force the torques counted on (it would slide)."""
+    robot = cached_robot(robot_name)
+    dynamics = InverseDynamics(robot)
+    dynamics.update(robot.q_standing, np.zeros(robot.model.nv))
+    weight = robot.total_mass_kg * 9.81
+    # A sideways push at the trunk, 0.4 m above the CoM.
+    targets = DynamicsTargets(external_force_n=np.array([0.0, 0.15 * weight, 0.0]),
+                              external_point_m=robot.com(robot.q_standing) + np.array([0.0, 0.0, 0.4]))  # fmt: skip
+    result = dynamics.solve(targets)
+    assert result.status is DynamicsStatus.SOLVED
+    loads = result.sole_wrenches[:, 2]
+    trailing = int(np.argmin(loads))
+    assert loads[trailing] == pytest.approx(dynamics.contacts.min_normal_force_n, abs=1e-4)
+    assert np.abs(result.sole_wrenches[trailing, :2]).max() < 1e-4
+    # The loaded sole takes the push's sideways force.
+    assert -result.sole_wrenches[1 - trailing, 1] > 0.05 * weight
+    check_solution(dynamics, result, targets)
+
+
 def test_feasible_targets_are_met():
     """At standing, small CoM and shape accelerations are within every limit: with the other tasks' weights small,
     the QP realises them (the default weights trade a few percent of them for a still posture)."""
@@ -161,7 +190,7 @@ def test_sole_contacts_pyramid_and_errors():
     assert np.all(contacts.cone_rows @ edges <= 1e-12)
     assert contacts.axis_friction_coefficient == pytest.approx(0.6 * math.cos(math.pi / 4))
     assert contacts.corners_m[:, 0].max() == pytest.approx(robot.config.sole_x_m[1] - 0.01)
-    assert contacts.min_normal_force_n == pytest.approx(0.02 * robot.total_mass_kg * 9.81)
+    assert contacts.min_normal_force_n == pytest.approx(0.005 * robot.total_mass_kg * 9.81)
     with pytest.raises(ValueError, match="friction_coefficient"):
         SoleContacts.for_robot(robot, friction_coefficient=0.0)
     with pytest.raises(ValueError, match="facets"):

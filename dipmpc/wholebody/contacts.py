@@ -9,7 +9,12 @@ of the controller's own coefficient μ, the inscribed pyramid with ``facets`` fa
 which also keeps every ``f_{k,z} >= 0``. Corner forces that are never negative put each sole's centre of pressure
 inside its rectangle for free (the convex hull of the corners), and their yaw moments inside what the rectangle's
 friction can bear. Each sole carries at least ``min_normal_force_n``, so that neither is planned to lift off (the
-benchmark counts a lifted foot as a step).
+benchmark counts a lifted foot as a step). That least load is carried straight down, a quarter at each corner, and
+only the force above it gets friction: ``f_k = min_normal_force_n / 4 e_z + (a force inside the pyramid)``. A sole
+that a push unloads is then asked for no sideways force. Were it asked for some, the few newtons of its least load
+that the ground need not bear would take that sideways force with them, and the torques that counted on it would
+swing the foot sideways (measured on G1 pushed left: the trailing sole planned 3.2 N sideways on 6.5 N, lost its
+load for a tenth of a second and slid 5 mm).
 
 The controller never knows the ground's friction: μ is its own, 0.7 by default, against the simulated floor's 1.0.
 """
@@ -26,9 +31,9 @@ from ..humanoid import Humanoid
 DEFAULT_FRICTION_COEFFICIENT = 0.7
 """The controller's friction coefficient: a margin below a dry floor's (about 0.8 to 1.0 for rubber soles)."""
 
-DEFAULT_MIN_NORMAL_SHARE = 0.02
-"""Least share of the robot's weight each sole carries: enough to keep it loaded, little enough to leave the centre of
-pressure almost the whole support polygon."""
+DEFAULT_MIN_NORMAL_SHARE = 0.005
+"""Least share of the robot's weight each sole carries: enough to keep it planned on the ground, little enough that
+its quarters at the far corners cost the centre of pressure about a millimetre of the sole (a loaded TALOS sole)."""
 
 CORNERS_PER_SOLE = 4
 

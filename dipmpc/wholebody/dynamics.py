@@ -481,7 +481,8 @@ class InverseDynamics:
             return DynamicsResult(nothing, np.zeros(nv), np.zeros((2, 4, 3)), np.zeros((2, 6)), np.zeros(6),
                                   DynamicsStatus.FAILED, iterations, (time.perf_counter() - start) * 1e6)  # fmt: skip
         accelerations, forces = kernels.dynamics_solution(solution, scale, problem[10], problem[11],
-                                                          self.contacts.generators, nv)  # fmt: skip
+                                                          self.contacts.generators, nv,
+                                                          0.25 * self.contacts.min_normal_force_n)  # fmt: skip
         combined = np.concatenate((accelerations, forces))
         tau, wrenches, contact_rate = kernels.dynamics_outputs(
             state.mass_matrix, state.bias, external, state.contact, combined, state.corner_arms, state.corner_positions,

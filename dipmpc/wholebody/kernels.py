@@ -618,10 +618,11 @@ def dynamics_kinematics(
 
 
 @njit
-def _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant):
+def _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor_n):
     """A block of rows on ``[v̇ (nv); f (24)]`` on the QP's ``y = [v̇_j; β]``: the base's columns through the left
     sole (``v̇_b = base_constant - base_from_joints v̇_j``), each corner's force through the pyramid's generators
-    (``f_k = generators β_k``). Written into ``out``; ``constant`` gains the base's part."""
+    above its floor (``f_k = generators β_k + corner_floor_n e_z``). Written into ``out``; ``constant`` gains the
+    base's and the floors' parts."""
     count, nv = on_v.shape
     na = nv - 6
     per_corner = generators.shape[1]
@@ -629,6 +630,8 @@ def _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, 
         value = constant[i]
         for b in range(6):
             value += on_v[i, b] * base_constant[b]
+        for k in range(8):
+            value += on_f[i, 3 * k + 2] * corner_floor_n
         constant[i] = value
         for j in range(na):
             entry = on_v[i, 6 + j]
@@ -653,9 +656,10 @@ def dynamics_problem(
     """The whole-body inverse dynamics' QP in the joints' accelerations and the corner forces' generator weights,
     scaled to a unit damping (see ``InverseDynamics``).
 
-    The variables are ``y = [v̇_j (na); β (8 x g)]``: each corner force is ``f_k = generators β_k`` with ``β_k >= 0``
-    (the friction pyramid's edges), and the floating base's accelerations follow from the joints' through the left
-    sole's rows, ``v̇_b = base_constant - base_from_joints v̇_j``. With ``D`` the posture's and the generators' weights
+    The variables are ``y = [v̇_j (na); β (8 x g)]``: each corner force is ``f_k = generators β_k + f_min / 4 e_z``
+    with ``β_k >= 0`` (the friction pyramid's edges, above the corner's share of the sole's least load ``f_min``),
+    and the floating base's accelerations follow from the joints' through the left sole's rows,
+    ``v̇_b = base_constant - base_from_joints v̇_j``. With ``D`` the posture's and the generators' weights
     (diagonal) and ``R`` the tasks' weighted rows, the cost is ``½ yᵀ (D + Rᵀ R) y + ...``; scaled by ``u = √D y``
     its Hessian is ``I + (R D^-½)ᵀ (R D^-½)``, the form :func:`active_set_qp` solves.
 
@@ -677,6 +681,9 @@ def dynamics_problem(
     ng = 8 * per_corner
     n = na + ng
     total, lower_kg, upper_kg = masses[0], masses[1], masses[2]
+    # Each sole's least load is carried straight down, a quarter at each corner, with no friction: should the ground
+    # not bear it (a sole the push unloads), the foot misses no sideways force the QP counted on.
+    corner_floor = 0.25 * min_normal_n
     # The soles' acceleration targets, and the base through the left sole: J_Lb v̇_b + J_Lj v̇_j = a_L.
     sole_targets = sole_gains[0] * sole_errors - sole_gains[1] * sole_velocities - sole_drifts
     inverse = _base_block_inverse(np.ascontiguousarray(sole_jacobians[0:6, 0:6]))
@@ -709,7 +716,7 @@ def dynamics_problem(
                 on_f[i, 3 * k + i] = 1.0 / total
             constant[i] = gravity[i] + external_force[i] / total - com_target[i]
         out = np.zeros((3, n))
-        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant)
+        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor)
         tasks[row : row + 3] = root * out
         residual[row : row + 3] = root * constant
         row += 3
@@ -725,7 +732,7 @@ def dynamics_problem(
                 on_f[i, 3 * k + i] = -1.0 / lower_kg
             constant[i] = (total * upper_drift[i] - total * gravity[i] - external_force[i]) / lower_kg - relative_target[i]
         out = np.zeros((3, n))
-        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant)
+        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor)
         tasks[row : row + 3] = root * out
         residual[row : row + 3] = root * constant
         row += 3
@@ -749,7 +756,7 @@ def dynamics_problem(
     for i in range(3):
         constant[3 + i] = -momentum_target[i]
     out = np.zeros((6, n))
-    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant)
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor)
     for i in range(3):
         tasks[row + i] = np.sqrt(trunk_weights[i]) * out[i]
         residual[row + i] = np.sqrt(trunk_weights[i]) * constant[i]
@@ -779,7 +786,7 @@ def dynamics_problem(
         constant[i] = -sole_targets[6 + i]
         constant[6 + i] = bias[i] - external[i]
     equality = np.zeros((12, n))
-    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, equality, constant)
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, equality, constant, corner_floor)
     equality_target = -constant
     # Inequality rows: the joint torques (M v̇ + h - G f - external, actuated rows), each sole's least load.
     on_v = np.zeros((na + 2, nv))
@@ -795,14 +802,15 @@ def dynamics_problem(
         for corner in range(4):
             on_f[na + sole, 12 * sole + 3 * corner + 2] = 1.0
     rows = np.zeros((na + 2, n))
-    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, rows, offset)
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, rows, offset, corner_floor)
     row_low = np.empty(na + 2)
     row_high = np.empty(na + 2)
     for j in range(na):
         row_low[j] = -torque_limits[j] - offset[j]
         row_high[j] = torque_limits[j] - offset[j]
     for sole in range(2):
-        row_low[na + sole] = min_normal_n - offset[na + sole]
+        # The floors carry the least load: these rows only keep the solver's row count.
+        row_low[na + sole] = -1e20
         row_high[na + sole] = 1e20
     # The bounds: each joint stops at its position limit, and comes back within its velocity limit, over the horizon;
     # each generator weight is >= 0.
@@ -838,8 +846,9 @@ def dynamics_problem(
 
 
 @njit
-def dynamics_solution(u, scale, base_from_joints, base_constant, generators, nv):
-    """The generalised accelerations (nv,) and the corner forces (24,) of a scaled solution ``u``."""
+def dynamics_solution(u, scale, base_from_joints, base_constant, generators, nv, corner_floor_n):
+    """The generalised accelerations (nv,) and the corner forces (24,) of a scaled solution ``u``, each corner's with
+    its floor ``corner_floor_n`` (N, vertical)."""
     na = nv - 6
     per_corner = generators.shape[1]
     y = u / scale
@@ -848,6 +857,7 @@ def dynamics_solution(u, scale, base_from_joints, base_constant, generators, nv)
     accelerations[:6] = base_constant - base_from_joints @ y[:na]
     forces = np.zeros(24)
     for k in range(8):
+        forces[3 * k + 2] = corner_floor_n
         for g in range(per_corner):
             weight = y[na + per_corner * k + g]
             for axis in range(3):
