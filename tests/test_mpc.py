@@ -108,16 +108,17 @@ class Tick:
     servo_acceleration: np.ndarray | None
     plan: object
     push_ahead_s: float = 0.0
+    push_height_m: float | None = None  # None: the CoM's
 
 
 def record_solves(mpc: PlanarMPC, ticks: list[Tick], also=None) -> None:
     """Make ``mpc`` append every solve to ``ticks``; ``also(tick)`` runs after each one."""
     solve = mpc.solve
 
-    def recording(q, dq, external_force_n=0.0, servo_acceleration=None, push_ahead_s=0.0):
-        plan = solve(q, dq, external_force_n, servo_acceleration, push_ahead_s)
+    def recording(q, dq, external_force_n=0.0, servo_acceleration=None, push_ahead_s=0.0, push_height_m=None):
+        plan = solve(q, dq, external_force_n, servo_acceleration, push_ahead_s, push_height_m)
         servo = None if servo_acceleration is None else np.array(servo_acceleration)
-        ticks.append(Tick(np.array(q), np.array(dq), external_force_n, servo, plan, push_ahead_s))
+        ticks.append(Tick(np.array(q), np.array(dq), external_force_n, servo, plan, push_ahead_s, push_height_m))
         if also is not None:
             also(ticks[-1])
         return plan
@@ -308,7 +309,7 @@ def test_what_an_optimal_plan_applies_now_meets_every_constraint(robot_name, dir
     for strategy, tick in optimal_ticks(robot_name, direction):
         servo = np.zeros(4) if tick.servo_acceleration is None else tick.servo_acceleration
         applied = tick.plan.first_acceleration + servo
-        height = pendulum.com(tick.q)[1]
+        height = pendulum.com(tick.q)[1] if tick.push_height_m is None else tick.push_height_m
         cop = pendulum.cop(tick.q, tick.dq, applied, push_force_n=tick.external_force_n, push_height_m=height)
         assert low - SOFT_ROW_TOLERANCE <= cop <= high + SOFT_ROW_TOLERANCE, (strategy, cop, (low, high))
         closest_to_edge_m = min(closest_to_edge_m, cop - low, high - cop)
@@ -415,7 +416,7 @@ def test_slack_is_used_only_when_the_hard_problem_is_infeasible(robot_name, dire
         if first_divergence:
             return
         hard_plan = hard.solve(tick.q, tick.dq, tick.external_force_n, tick.servo_acceleration,
-                               tick.push_ahead_s)  # fmt: skip
+                               tick.push_ahead_s, tick.push_height_m)  # fmt: skip
         assert qp_slack(hard, hard_plan) <= QP_ACCURACY  # the slacks are pinned to zero, to the QP's accuracy
         if tick.plan.status != PlanStatus.OPTIMAL or hard_plan.status != PlanStatus.OPTIMAL:
             first_divergence.append((tick.plan, hard_plan))
@@ -705,8 +706,8 @@ def test_the_observer_ages_a_push_while_it_lasts():
 
 @pytest.mark.parametrize("robot_name, direction", CASES)
 def test_the_observer_sees_a_push_at_its_height(robot_name, direction):
-    """A push is seen at its moment about the pivot to 1 %, and one clearly above the hip (on the trunk) at its
-    force and height too; none as none. One control period of the template under held inputs."""
+    """A push clearly above the hip (on the trunk) is seen at its force and height to 1 %, one at the CoM's height at
+    its force, one on rod 1 the way it pushes; none as none. One control period of the template under held inputs."""
     c = case(robot_name, direction)
     pendulum = c.pendulum
     rng = np.random.default_rng(7)
@@ -726,11 +727,13 @@ def test_the_observer_sees_a_push_at_its_height(robot_name, direction):
             estimate = observer.update(after_q, after_dq)
             if not force:
                 assert estimate == 0.0
-                continue
-            assert estimate * observer.push_height_m == pytest.approx(force * height, rel=0.01), (height, force)
-            if (height - hip_height) / height >= 2 * observer.upper_rod_share:
+            elif (height - hip_height) / height >= 2 * observer.upper_rod_share:
                 assert estimate == pytest.approx(force, rel=0.01), (height, force)
                 assert observer.push_height_m == pytest.approx(height, rel=0.01), (height, force)
+            elif height == c.com_height_m:
+                assert estimate == pytest.approx(force, rel=0.01), (height, force)
+            else:  # on rod 1: only its moment shows
+                assert estimate * force > 0.0
 
 
 @pytest.mark.parametrize("strategy", ["hip", "full"])

@@ -361,10 +361,9 @@ class DisturbanceObserver:
     Between two calls the inputs were constant; the generalised force the model cannot explain,
     ``f = M q̈ + b - S u`` with ``q̈`` the finite difference of the rates, is a horizontal force's. Above rod 1's top
     (the hip) a force ``F`` at height ``h`` above the pivot gives ``f_θ1 = F l1 cos θ1`` and
-    ``f_θ2 = F (h - l1 cos θ1)``, so both are read off: ``F = f_θ1 / (l1 cos θ1)``, ``F h = f_θ1 + f_θ2``. On rod 1 a
-    force gives its moment about the pivot only, ``f_θ1 = F h``, and the force is taken at the CoM's height (at the
-    hip's, where the CoM is above it). The push counts as above the hip when ``f_θ2`` carries at least
-    ``upper_rod_share`` of the moment. Estimates below ``threshold_n``
+    ``f_θ2 = F (h - l1 cos θ1)``, so both are read off: ``F = f_θ1 / (l1 cos θ1)``, ``F h = f_θ1 + f_θ2``; the push
+    counts as above the hip when ``f_θ2`` carries at least ``upper_rod_share`` of the moment. Otherwise (on rod 1 a
+    force shows its moment about the pivot only) the force is taken at the CoM's height, by least squares. Estimates below ``threshold_n``
     count as none (model noise). ``push_age_s`` is how long (s) the push estimated now has been going on: it began
     during the period before it was first seen; ``push_height_m`` is its height above the pivot (m; the CoM's when
     there is none).
@@ -404,9 +403,10 @@ class DisturbanceObserver:
                 estimate = lower / hip_height
                 height = moment / estimate
             else:
-                # Rod 1's moment only: the force at the CoM's height, or at the hip where the CoM is above it.
-                height = min(float(pendulum.com(middle_q)[1]), hip_height)
-                estimate = moment / height
+                # Nothing above the hip to tell force from height: the force at the CoM's height, least squares.
+                height = float(pendulum.com(middle_q)[1])
+                direction = pendulum.push_forces(middle_q, 1.0, height)
+                estimate = float(direction @ unexplained / (direction @ direction))
             if abs(estimate) > self.threshold_n and math.isfinite(estimate) and math.isfinite(height):
                 force = estimate
             else:
