@@ -821,7 +821,8 @@ def test_qpsolvers_back_ends_plan_the_same_first_accelerations_as_proxsuite(robo
     worst = {name: 0.0 for name in mpcs}
     other_status = {name: [] for name in mpcs}
     for index, tick in enumerate(ticks):
-        arguments = (tick.q, tick.dq, tick.external_force_n, tick.servo_acceleration)
+        arguments = (tick.q, tick.dq, tick.external_force_n, tick.servo_acceleration, tick.push_ahead_s,
+                     tick.push_height_m)  # fmt: skip
         expected = reference.solve(*arguments)
         for name, mpc in mpcs.items():
             plan = mpc.solve(*arguments)
