@@ -388,7 +388,7 @@ class DisturbanceObserver:
     def update(self, q: np.ndarray, dq: np.ndarray) -> float:
         """The force (N) acting now, estimated from the state change since the last call (its height in
         :attr:`push_height_m`)."""
-        force, height = 0.0, float(self.pendulum.com(q)[1])
+        force, height = 0.0, math.nan
         if self._previous is not None and self._inputs is not None:
             q_before, dq_before = self._previous
             ddq = (dq - dq_before) / self.period_s
@@ -409,10 +409,8 @@ class DisturbanceObserver:
                 estimate = float(direction @ unexplained / (direction @ direction))
             if abs(estimate) > self.threshold_n and math.isfinite(estimate) and math.isfinite(height):
                 force = estimate
-            else:
-                height = float(self.pendulum.com(q)[1])
         self.push_age_s = self.push_age_s + self.period_s if force else 0.0
-        self.push_height_m = height
+        self.push_height_m = height if force else float(self.pendulum.com(q)[1])
         self._previous = (q.copy(), dq.copy())
         return force
 

@@ -310,9 +310,9 @@ class InverseDynamics:
         self._trunk_weights = np.full(3, self.weights.trunk)
         self._momentum_weights = np.full(3, self.weights.momentum)
         # The QP's size: the joints' accelerations and the corners' generator weights; the right sole's and the
-        # base's rows; the joint torques' and the soles' least loads.
+        # base's rows; the joint torques' (the soles' least loads are the corners' floors, no rows).
         self._n = (nv - 6) + 8 * self.contacts.generators.shape[1]
-        self._n_in = (nv - 6) + 2
+        self._n_in = nv - 6
         self._generator_reference = np.full(8 * self.contacts.generators.shape[1],
                                             robot.total_mass_kg * GRAVITY_M_S2 / (8 * self.contacts.generators.shape[1]))
         no = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)

@@ -672,7 +672,7 @@ def dynamics_problem(
     Returns ``(tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale,
     base_from_joints, base_constant, external)`` in ``u``: the task rows, the gradient, the right sole's and the
     floating base's equality rows, the bounds (joint accelerations, generators >= 0), the inequality rows (joint
-    torques, each sole's least load), ``scale = √D`` (``y = u / scale``), the base's elimination, and the external
+    torques), ``scale = √D`` (``y = u / scale``), the base's elimination, and the external
     force's generalised force (nv,).
     """
     nv = mass_matrix.shape[0]
@@ -788,30 +788,24 @@ def dynamics_problem(
     equality = np.zeros((12, n))
     _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, equality, constant, corner_floor)
     equality_target = -constant
-    # Inequality rows: the joint torques (M v̇ + h - G f - external, actuated rows), each sole's least load.
-    on_v = np.zeros((na + 2, nv))
-    on_f = np.zeros((na + 2, 24))
-    offset = np.zeros(na + 2)
+    # Inequality rows: the joint torques (M v̇ + h - G f - external, actuated rows). Each sole's least load needs
+    # none: the corners' floors carry it.
+    on_v = np.zeros((na, nv))
+    on_f = np.zeros((na, 24))
+    offset = np.zeros(na)
     for j in range(na):
         for column in range(nv):
             on_v[j, column] = mass_matrix[6 + j, column]
         for c in range(24):
             on_f[j, c] = -contact[6 + j, c]
         offset[j] = bias[6 + j] - external[6 + j]
-    for sole in range(2):
-        for corner in range(4):
-            on_f[na + sole, 12 * sole + 3 * corner + 2] = 1.0
-    rows = np.zeros((na + 2, n))
+    rows = np.zeros((na, n))
     _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, rows, offset, corner_floor)
-    row_low = np.empty(na + 2)
-    row_high = np.empty(na + 2)
+    row_low = np.empty(na)
+    row_high = np.empty(na)
     for j in range(na):
         row_low[j] = -torque_limits[j] - offset[j]
         row_high[j] = torque_limits[j] - offset[j]
-    for sole in range(2):
-        # The floors carry the least load: these rows only keep the solver's row count.
-        row_low[na + sole] = -1e20
-        row_high[na + sole] = 1e20
     # The bounds: each joint stops at its position limit, and comes back within its velocity limit, over the horizon;
     # each generator weight is >= 0.
     low = np.empty(n)
@@ -835,7 +829,7 @@ def dynamics_problem(
             tasks[r, i] *= inverse_scale
         for r in range(12):
             equality[r, i] *= inverse_scale
-        for r in range(na + 2):
+        for r in range(na):
             rows[r, i] *= inverse_scale
         if low[i] > -1e19:
             low[i] *= scale[i]
