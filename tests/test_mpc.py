@@ -549,6 +549,24 @@ def test_a_non_finite_state_gives_an_invalid_state_plan(strategy, after_a_plan):
     assert recovered.status == PlanStatus.OPTIMAL
 
 
+def test_after_a_failed_solve_the_next_plan_is_made_about_standing_not_along_the_old_plan():
+    # The plan before a failure is older than the replanning period its shift assumes, and may run far past the
+    # reach (its rows along it then reach ~1e11 and fail every later solve): the next solve starts afresh.
+    c = case("talos", "forward")
+    mpc = c.mpc("full")
+    q, dq = c.nominal_q, c.impulse_velocity(0.8 * c.ankle_bound_ns)
+    mpc.solve(q, dq)
+    solve = mpc._backend.solve
+    mpc._backend.solve = lambda *arguments: (None, 0)
+    assert mpc.solve(q, dq).status == PlanStatus.FAILED
+    mpc._backend.solve = solve
+    fresh = c.mpc("full")
+    assert_same_plans(mpc.solve(q, dq), fresh.solve(q, dq))
+    # Once a solve succeeds, the next follows its plan again, as a fresh MPC's second solve does.
+    assert_same_plans(mpc.solve(q, dq), fresh.solve(q, dq))
+    assert not np.allclose(fresh.solve(q, dq).first_acceleration, c.mpc("full").solve(q, dq).first_acceleration)
+
+
 def test_non_finite_push_and_servo_estimates_are_ignored():
     c = case("talos", "forward")
     mpc = c.mpc("full")

@@ -232,6 +232,8 @@ class PlanarMPC:
         self.backend_name = backend
         self._backend = make_backend(self.problem, backend)
         self._previous: PlanarPlan | None = None
+        # Whether the last solve made _previous (it is then one replanning period old, as its shift assumes).
+        self._previous_is_fresh = False
         self.observer = DisturbanceObserver(self.pendulum, control_period_s)
         self.replan_period_s = control_period_s
         if push_duration_s is not None and not push_duration_s >= 0.0:
@@ -269,17 +271,22 @@ class PlanarMPC:
                 servo_acceleration = None
         previous = self._previous
         push_ahead_s = push_ahead_s if force else 0.0
+        follow = previous is not None and self.predict_along_previous_plan and self._previous_is_fresh
         terms = problem.qp_terms(
-            self.pendulum, q, dq, servo_acceleration,
-            previous._plan_vector if previous is not None and self.predict_along_previous_plan else None,
+            self.pendulum, q, dq, servo_acceleration, previous._plan_vector if follow else None,
             self.replan_period_s, self._constraints, force,
             previous.first_acceleration if previous is not None else None, push_ahead_s, push_height_m,
         )  # fmt: skip
         if terms is None:
+            self._previous_is_fresh = False
             return self._fallback(np.zeros(2 * problem.n_free), PlanStatus.INVALID_STATE, _zero_slack(), start, 0)
         x0, gradient, lower, upper, stop = terms
         solution, iterations = self._backend.solve(gradient, self._constraints, lower, upper)
         if solution is None or not np.isfinite(solution).all():
+            # The next solves linearise about standing instead of along the last plan: that plan is older than the
+            # replanning period its shift assumes, and a plan past its reach (a hip folded beyond its range) makes
+            # rows of ~1e11 along it, on which every later solve fails too (TALOS pushed 28 N s forward fell so).
+            self._previous_is_fresh = False
             return self._fallback(x0, PlanStatus.FAILED, _zero_slack(), start, iterations)
         n_acc = problem.steps * problem.n_free
         if self.relinearise:
@@ -297,7 +304,7 @@ class PlanarMPC:
             self.strategy, status, slack, time.perf_counter() - start, iterations, problem, self.nominal_q, x0,
             solution[:n_acc].reshape(problem.steps, problem.n_free),
         )  # fmt: skip
-        self._previous = plan
+        self._previous, self._previous_is_fresh = plan, True
         return plan
 
     def _fallback(self, x0, status, slack, start, iterations) -> PlanarPlan:
