@@ -206,7 +206,9 @@ def test_tables_name_robots_by_their_urdf_name(tmp_path):
         robots[str(path)] = dipmpc.load_robot(path)
     labels = robot_labels(robots)
     assert labels[str(tmp_path / "beta.urdf")] == "beta"
-    assert labels[str(first / "robot.urdf")] == "alpha (robot.urdf)"
+    # Two robots that share a name and a file name are told apart by their folders.
+    assert labels[str(first / "robot.urdf")] == "alpha (a/robot.urdf)"
+    assert labels[str(second / "robot.urdf")] == "alpha (b/robot.urdf)"
     assert str(tmp_path) not in " ".join(labels.values())
 
 

@@ -339,11 +339,21 @@ def run_push_benchmark(
 
 
 def robot_labels(loaded: dict) -> dict[str, str]:
-    """The name each robot goes by in the tables and plots: its own (a URDF's ``<robot name>``), with the file's
-    name beside it where two robots share one."""
-    names = [robot.name for robot in loaded.values()]
-    return {given: robot.name if names.count(robot.name) == 1 else f"{robot.name} ({Path(given).name})"
-            for given, robot in loaded.items()}  # fmt: skip
+    """The name each robot goes by in the tables and plots: its own (a URDF's ``<robot name>``), with the end of
+    its file's path beside it where two robots share one, as many folders as tell them apart (``iCub
+    (iCubGenova04/model.urdf)``), never the user's whole path."""
+    labels = {}
+    for name in {robot.name for robot in loaded.values()}:
+        given = [key for key, robot in loaded.items() if robot.name == name]
+        if len(given) == 1:
+            labels[given[0]] = name
+            continue
+        parts = {key: Path(key).parts for key in given}
+        depth = 1
+        while depth < max(len(p) for p in parts.values()) and len({p[-depth:] for p in parts.values()}) < len(given):
+            depth += 1
+        labels.update({key: f"{name} ({'/'.join(parts[key][-depth:])})" for key in given})
+    return {key: labels[key] for key in loaded}
 
 
 def _row(cell: PushCell, robot_label: str, actuation: str, search: ImpulseSearch, trials: dict[float, dict],
