@@ -8,6 +8,7 @@ import pinocchio as pin
 import pytest
 from conftest import cached_robot, random_configuration
 
+import dipmpc
 from dipmpc.sim import Simulation
 from dipmpc.wholebody import (
     DynamicsStatus,
@@ -17,6 +18,7 @@ from dipmpc.wholebody import (
     InverseDynamics,
     SoleContacts,
 )
+from dipmpc.wholebody.ik import MAX_INNER_ITERATIONS
 
 
 def near_standing(robot, rng, spread=0.15):
@@ -237,3 +239,25 @@ def test_the_observer_sees_no_push_when_nothing_pushes():
     estimates, _, simulation = run_observed(robot, 10.0)
     assert not simulation.fallen
     assert max(np.hypot(f[0], f[1]) for f, _, _ in estimates[50:]) < 5.0
+
+
+def test_a_tick_whose_qp_has_no_solution_ends_within_its_iteration_caps():
+    # Arm and trunk joints a millimetre from their upper limits, moving towards them at 3 rad/s, with a twentieth of
+    # their torque: they cannot brake in time, so the QP has no solution until its joint limits are relaxed. With
+    # ProxQP's default inner cap that tick took 15 000 iterations; the caps bound every attempt.
+    robot = dipmpc.load_robot("talos")
+    model = robot.model
+    model.effortLimit[6:] *= 0.05
+    dynamics = InverseDynamics(robot)
+    q, v = robot.q_standing.copy(), np.zeros(model.nv)
+    for joint in range(2, model.njoints):
+        if model.names[joint].startswith(("arm", "torso")):
+            q[model.joints[joint].idx_q] = model.upperPositionLimit[model.joints[joint].idx_q] - 1e-3
+            v[model.joints[joint].idx_v] = 3.0
+    dynamics.update(q, v)
+    targets = DynamicsTargets(com_acceleration=np.zeros(3))
+    result = dynamics.solve(targets)
+    assert result.status is DynamicsStatus.RELAXED
+    assert result.iterations <= 3 * dynamics._max_iterations * MAX_INNER_ITERATIONS
+    assert np.all(np.isfinite(result.tau_Nm))
+    assert np.all(np.abs(result.tau_Nm) <= model.effortLimit[6:] * (1 + 1e-9) + 1e-6)

@@ -52,7 +52,7 @@ from ..humanoid import Humanoid
 from ..mapping import PendulumState
 from . import kernels
 from .contacts import SoleContacts
-from .ik import trunk_frame_id
+from .ik import MAX_INNER_ITERATIONS, trunk_frame_id
 
 GRAVITY_M_S2 = 9.81
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -245,7 +245,9 @@ class InverseDynamics:
             back within its velocity limit, within this time (s).
         trunk_link: The link whose orientation the trunk task holds (see :class:`~dipmpc.wholebody.WholeBodyIK`).
         eps_abs: ProxQP's absolute accuracy (in the units of the rows: N, m/s²).
-        max_iterations: ProxQP's limit of iterations per tick.
+        max_iterations: ProxQP's limit of outer (augmented-Lagrangian) iterations per attempt; each one's inner
+            iterations are capped at :data:`~dipmpc.wholebody.ik.MAX_INNER_ITERATIONS`. A tick makes up to three
+            attempts (warm, cold, joint limits relaxed).
     """
 
     def __init__(
@@ -262,7 +264,7 @@ class InverseDynamics:
         joint_limit_horizon_s: float = 0.1,
         trunk_link: str | None = None,
         eps_abs: float = 1e-6,
-        max_iterations: int = 200,
+        max_iterations: int = 30,
     ):
         if not (math.isfinite(tick_s) and tick_s > 0.0):
             raise ValueError(f"tick_s must be a positive duration in seconds, got {tick_s!r}")
@@ -349,7 +351,12 @@ class InverseDynamics:
         settings = self._qp.settings
         settings.eps_abs = self._eps_abs
         settings.eps_rel = 0.0
+        # A tick must end in bounded time. ProxQP's default inner cap (1500) let an infeasible tick of a robot whose
+        # ankle cannot hold it run for 30 s (580 000 iterations over three attempts), and 200 outer iterations let
+        # TALOS pushed 30 N s forward take 10 000 on one tick; these caps bound a tick to 2 700, and that TALOS tick
+        # solves in 722.
         settings.max_iter = self._max_iterations
+        settings.max_iter_in = MAX_INNER_ITERATIONS
         settings.verbose = False
         # ProxQP's default test (1e-4) declares some of these QPs infeasible when a linear program finds them feasible
         # (forces of hundreds of newtons beside accelerations of units): only a certain certificate counts.
