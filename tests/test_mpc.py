@@ -561,10 +561,18 @@ def test_after_a_failed_solve_the_next_plan_is_made_about_standing_not_along_the
     assert mpc.solve(q, dq).status == PlanStatus.FAILED
     mpc._backend.solve = solve
     fresh = c.mpc("full")
-    assert_same_plans(mpc.solve(q, dq), fresh.solve(q, dq))
+
+    def assert_close(first, second):
+        # The warm-started workspace and a fresh one agree to ProxQP's last bits only; planning along the old plan
+        # or not changes the accelerations by ~4e-3 and the inputs by ~0.3 here.
+        assert first.status == second.status
+        for a, b in ((first.ddq, second.ddq), (first.inputs, second.inputs)):
+            np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9)
+
+    assert_close(mpc.solve(q, dq), fresh.solve(q, dq))
     # Once a solve succeeds, the next follows its plan again, as a fresh MPC's second solve does.
-    assert_same_plans(mpc.solve(q, dq), fresh.solve(q, dq))
-    assert not np.allclose(fresh.solve(q, dq).first_acceleration, c.mpc("full").solve(q, dq).first_acceleration)
+    assert_close(mpc.solve(q, dq), fresh.solve(q, dq))
+    assert not np.allclose(fresh.solve(q, dq).ddq, c.mpc("full").solve(q, dq).ddq, rtol=1e-5, atol=1e-5)
 
 
 def test_non_finite_push_and_servo_estimates_are_ignored():
