@@ -104,6 +104,11 @@ class SoleContacts:
         return 2 * CORNERS_PER_SOLE * 3
 
     @property
+    def corner_floor_n(self) -> float:
+        """Each corner's share of its sole's least load (N), carried straight down with no friction."""
+        return self.min_normal_force_n / CORNERS_PER_SOLE
+
+    @property
     def axis_friction_coefficient(self) -> float:
         """The friction the pyramid allows along the ground's x or y axis alone (per unit of normal force)."""
         return float(-self.cone_rows[0, 2])

@@ -446,7 +446,7 @@ class InverseDynamics:
             self._trunk_weights, momentum_target, self._momentum_weights, state.q[7:], state.v[6:],
             self.posture_reference if targets.posture_q is None else targets.posture_q,
             self._zero_joints if targets.posture_v is None else targets.posture_v, self._posture_gains,
-            self._posture_weights, self._generator_reference, weights.force, self.contacts.min_normal_force_n,
+            self._posture_weights, self._generator_reference, weights.force, self.contacts.corner_floor_n,
             self._torque_limits, self._lower_limits, self._upper_limits, self._velocity_limits,
             self.joint_limit_horizon_s, _MAX_JOINT_ACCELERATION,
         )  # fmt: skip
@@ -489,7 +489,7 @@ class InverseDynamics:
                                   DynamicsStatus.FAILED, iterations, (time.perf_counter() - start) * 1e6)  # fmt: skip
         accelerations, forces = kernels.dynamics_solution(solution, scale, problem[10], problem[11],
                                                           self.contacts.generators, nv,
-                                                          0.25 * self.contacts.min_normal_force_n)  # fmt: skip
+                                                          self.contacts.corner_floor_n)  # fmt: skip
         combined = np.concatenate((accelerations, forces))
         tau, wrenches, contact_rate = kernels.dynamics_outputs(
             state.mass_matrix, state.bias, external, state.contact, combined, state.corner_arms, state.corner_positions,

@@ -651,17 +651,19 @@ def dynamics_problem(
     trunk_reference, trunk_rate, trunk_gains, external_force, external_arm, corner_arms_from_com, com_target,
     relative_target, com_weight, relative_weight, trunk_weights, momentum_target, momentum_weights, q_joints,
     v_joints, posture_q, posture_v, posture_gains, posture_weights, generator_reference, generator_weight,
-    min_normal_n, torque_limits, lower_limits, upper_limits, velocity_limits, limit_horizon_s, max_acceleration,
+    corner_floor_n, torque_limits, lower_limits, upper_limits, velocity_limits, limit_horizon_s, max_acceleration,
 ):
     """The whole-body inverse dynamics' QP in the joints' accelerations and the corner forces' generator weights,
     scaled to a unit damping (see ``InverseDynamics``).
 
-    The variables are ``y = [v̇_j (na); β (8 x g)]``: each corner force is ``f_k = generators β_k + f_min / 4 e_z``
-    with ``β_k >= 0`` (the friction pyramid's edges, above the corner's share of the sole's least load ``f_min``),
-    and the floating base's accelerations follow from the joints' through the left sole's rows,
-    ``v̇_b = base_constant - base_from_joints v̇_j``. With ``D`` the posture's and the generators' weights
-    (diagonal) and ``R`` the tasks' weighted rows, the cost is ``½ yᵀ (D + Rᵀ R) y + ...``; scaled by ``u = √D y``
-    its Hessian is ``I + (R D^-½)ᵀ (R D^-½)``, the form :func:`active_set_qp` solves.
+    The variables are ``y = [v̇_j (na); β (8 x g)]``: each corner force is
+    ``f_k = generators β_k + corner_floor_n e_z`` with ``β_k >= 0`` (the friction pyramid's edges, above the
+    corner's share of the sole's least load, carried straight down with no friction: should the ground not bear it,
+    as under a sole a push unloads, the foot misses no sideways force the QP counted on), and the floating base's
+    accelerations follow from the joints' through the left sole's rows, ``v̇_b = base_constant - base_from_joints v̇_j``.
+    With ``D`` the posture's and the generators' weights (diagonal) and ``R`` the tasks' weighted rows, the cost is
+    ``½ yᵀ (D + Rᵀ R) y + ...``; scaled by ``u = √D y`` its Hessian is ``I + (R D^-½)ᵀ (R D^-½)``, the form
+    :func:`active_set_qp` solves.
 
     The task targets come as PD laws here: the soles' accelerations (``sole_gains``: their errors and velocities), the
     trunk's angular acceleration towards ``trunk_reference`` with the rate ``trunk_rate``, the joints' towards
@@ -681,9 +683,6 @@ def dynamics_problem(
     ng = 8 * per_corner
     n = na + ng
     total, lower_kg, upper_kg = masses[0], masses[1], masses[2]
-    # Each sole's least load is carried straight down, a quarter at each corner, with no friction: should the ground
-    # not bear it (a sole the push unloads), the foot misses no sideways force the QP counted on.
-    corner_floor = 0.25 * min_normal_n
     # The soles' acceleration targets, and the base through the left sole: J_Lb v̇_b + J_Lj v̇_j = a_L.
     sole_targets = sole_gains[0] * sole_errors - sole_gains[1] * sole_velocities - sole_drifts
     inverse = _base_block_inverse(np.ascontiguousarray(sole_jacobians[0:6, 0:6]))
@@ -716,7 +715,7 @@ def dynamics_problem(
                 on_f[i, 3 * k + i] = 1.0 / total
             constant[i] = gravity[i] + external_force[i] / total - com_target[i]
         out = np.zeros((3, n))
-        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor)
+        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor_n)
         tasks[row : row + 3] = root * out
         residual[row : row + 3] = root * constant
         row += 3
@@ -732,7 +731,7 @@ def dynamics_problem(
                 on_f[i, 3 * k + i] = -1.0 / lower_kg
             constant[i] = (total * upper_drift[i] - total * gravity[i] - external_force[i]) / lower_kg - relative_target[i]
         out = np.zeros((3, n))
-        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor)
+        _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor_n)
         tasks[row : row + 3] = root * out
         residual[row : row + 3] = root * constant
         row += 3
@@ -756,7 +755,7 @@ def dynamics_problem(
     for i in range(3):
         constant[3 + i] = -momentum_target[i]
     out = np.zeros((6, n))
-    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor)
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor_n)
     for i in range(3):
         tasks[row + i] = np.sqrt(trunk_weights[i]) * out[i]
         residual[row + i] = np.sqrt(trunk_weights[i]) * constant[i]
@@ -786,7 +785,7 @@ def dynamics_problem(
         constant[i] = -sole_targets[6 + i]
         constant[6 + i] = bias[i] - external[i]
     equality = np.zeros((12, n))
-    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, equality, constant, corner_floor)
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, equality, constant, corner_floor_n)
     equality_target = -constant
     # Inequality rows: the joint torques (M v̇ + h - G f - external, actuated rows). Each sole's least load needs
     # none: the corners' floors carry it.
@@ -800,7 +799,7 @@ def dynamics_problem(
             on_f[j, c] = -contact[6 + j, c]
         offset[j] = bias[6 + j] - external[6 + j]
     rows = np.zeros((na, n))
-    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, rows, offset, corner_floor)
+    _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, rows, offset, corner_floor_n)
     row_low = np.empty(na)
     row_high = np.empty(na)
     for j in range(na):
