@@ -377,18 +377,40 @@ class ArrayPacker:
 
 
 class ArrayUnpacker:
-    """The arrays an :class:`ArrayPacker` gathered, as views of the floats that crossed."""
+    """The arrays an :class:`ArrayPacker` gathered, as views of the floats that crossed, each made when asked for
+    (the tick that takes a plan makes a few dozen: their layout is worked out once per layout)."""
 
     def __init__(self, shapes, buffer: np.ndarray):
-        self._views = []
-        offset = 0
-        for shape in shapes:
-            size = math.prod(shape)
-            self._views.append(buffer[offset:offset + size].reshape(shape))
-            offset += size
+        self._layout = _layout(shapes)
+        self._buffer = buffer
 
     def get(self, index: int) -> np.ndarray:
-        return self._views[index]
+        start, end, shape = self._layout[index]
+        view = self._buffer[start:end]
+        return view if len(shape) == 1 else view.reshape(shape)
+
+    def number(self, index: int) -> float:
+        """The one float of a scalar the packer was given."""
+        return float(self._buffer[self._layout[index][0]])
+
+
+_LAYOUTS: dict[tuple, list] = {}
+
+
+def _layout(shapes) -> list[tuple[int, int, tuple]]:
+    """``(start, end, shape)`` of each array in the floats, for a list of shapes."""
+    key = tuple(shapes)
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        if len(_LAYOUTS) > 64:  # layouts repeat: a few per controller
+            _LAYOUTS.clear()
+        layout, start = [], 0
+        for shape in key:
+            end = start + math.prod(shape)
+            layout.append((start, end, tuple(shape)))
+            start = end
+        _LAYOUTS[key] = layout
+    return layout
 
 
 def pack_plan(plan, mpcs: dict, arrays: ArrayPacker) -> tuple:
@@ -427,7 +449,7 @@ def unpack_plan(packed: tuple, mpcs: dict, plan_type, arrays: ArrayUnpacker):
             elif kind == _ARRAY:
                 value = arrays.get(value)
             elif kind == _NUMBER:
-                value = value[0](arrays.get(value[1]))
+                value = value[0](arrays.number(value[1]))
             elif kind == _FLOATS:
                 value = dict(zip(value[0], arrays.get(value[1]).tolist()))
             arguments.append(value)

@@ -156,6 +156,35 @@ def test_a_sole_the_push_unloads_is_asked_for_no_sideways_force(robot_name):
     check_solution(dynamics, result, targets)
 
 
+def test_a_pushed_robot_leaves_its_qp_to_proxqp_on_few_ticks():
+    """G1 pushed forward with half its ankle-only bound: a tick whose closed-form search misses the optimum goes to
+    ProxQP (hundreds of µs more). The ticks after one start from ProxQP's active set and find it again; from none,
+    they missed it on 81 ticks of the recovery's first 1.5 s."""
+    from dipmpc.bounds import ankle_bound_ns, push_geometry
+
+    robot = cached_robot("g1")
+    simulation = Simulation(robot)
+    controller = dipmpc.BalanceController(robot, "full", tick_s=simulation.timestep_s, actuation="torque",
+                                          planning="inline")  # fmt: skip
+    simulation.set_joint_gains(controller.stiffness_nm_rad, controller.damping_nms_rad)
+    solve, by_proxqp = controller.dynamics.solve, []
+
+    def counted(targets):
+        result = solve(targets)
+        by_proxqp.append(result.iterations > 0)
+        return result
+
+    controller.dynamics.solve = counted
+    impulse_ns = 0.5 * ankle_bound_ns(push_geometry(robot, "forward"), 0.1)
+    for tick in range(2500):
+        if tick == 1000:
+            simulation.push(np.array([impulse_ns / 0.1, 0.0, 0.0]), 0.1)
+        command = controller.step(simulation.q, simulation.v)
+        simulation.step(command.tau_ff, command.q_ref, command.v_ref)
+    assert not simulation.fallen and not simulation.stepped
+    assert sum(by_proxqp[1:]) <= 5, f"{sum(by_proxqp[1:])} of {len(by_proxqp) - 1} ticks went to ProxQP"
+
+
 def test_feasible_targets_are_met():
     """At standing, small CoM and shape accelerations are within every limit: with the other tasks' weights small,
     the QP realises them (the default weights trade a few percent of them for a still posture)."""

@@ -372,12 +372,12 @@ class InverseDynamics:
         model, data, robot, state = self._model, self._data, self.robot, self.state
         state.q, state.v = q, v
         waist = robot.waist_joint_id
-        pin.crba(model, data, q)
-        state.mass_matrix[:] = data.M
-        state.bias[:] = pin.nonLinearEffects(model, data, q, v)
+        # Pinocchio hands back copies of its M and h: kept as they come, not copied once more.
+        state.mass_matrix = pin.crba(model, data, q)
+        state.bias = pin.nonLinearEffects(model, data, q, v)
         # The joints' Jacobians, the CoM and the subtree CoMs in the world frame, then the upper body's Jacobian.
         pin.jacobianCenterOfMass(model, data, q, True)
-        state.upper_jacobian[:] = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
+        state.upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
         state.com[:] = data.com[0]
         state.upper_com[:] = data.com[waist]
         placements = self._placements
@@ -398,11 +398,8 @@ class InverseDynamics:
             self.contacts.corners_m, state.trunk_jacobian, state.sole_jacobians, state.sole_errors,
             state.sole_velocities, state.lower_com, state.upper_com_velocity, state.upper_drift,
             state.lower_com_velocity, state.trunk_angular_velocity, state.ankle_point, state.corner_arms,
-            state.corner_positions, state.contact,
+            state.corner_positions, state.contact, state.trunk_rotation, state.sole_rotations, state.sole_positions,
         )  # fmt: skip
-        state.trunk_rotation[:] = placements[0, :3, :3]
-        state.sole_rotations[:] = placements[1:, :3, :3]
-        state.sole_positions[:] = placements[1:, :3, 3]
         return state
 
     def pendulum_state(self) -> PendulumState:
@@ -432,61 +429,65 @@ class InverseDynamics:
             momentum_target = momentum_target + momentum
         com = no if targets.com_acceleration is None else targets.com_acceleration
         relative = no if targets.relative_acceleration is None else targets.relative_acceleration
-        problem = kernels.dynamics_problem(
+        trunk_reference = self.trunk_rotation_reference if targets.trunk_rotation is None else targets.trunk_rotation
+        trunk_rate = no if targets.trunk_angular_velocity is None else targets.trunk_angular_velocity
+        posture_q = self.posture_reference if targets.posture_q is None else targets.posture_q
+        posture_v = self._zero_joints if targets.posture_v is None else targets.posture_v
+        com_weight = 0.0 if targets.com_acceleration is None else weights.com
+        relative_weight = 0.0 if targets.relative_acceleration is None else weights.relative
+        before = (
             state.mass_matrix, state.bias, state.contact, state.sole_jacobians, state.sole_errors,
             state.sole_velocities, state.sole_drifts, self._sole_gains, self.contacts.generators, state.upper_jacobian,
             state.upper_drift, self._masses, self._gravity, state.trunk_jacobian, state.trunk_angular_drift,
-            state.trunk_rotation,
-            state.trunk_angular_velocity,
-            self.trunk_rotation_reference if targets.trunk_rotation is None else targets.trunk_rotation,
-            no if targets.trunk_angular_velocity is None else targets.trunk_angular_velocity, self._trunk_gains,
-            force, arm, state.corner_positions - state.com, com, relative,
-            0.0 if targets.com_acceleration is None else weights.com,
-            0.0 if targets.relative_acceleration is None else weights.relative,
-            self._trunk_weights, momentum_target, self._momentum_weights, state.q[7:], state.v[6:],
-            self.posture_reference if targets.posture_q is None else targets.posture_q,
-            self._zero_joints if targets.posture_v is None else targets.posture_v, self._posture_gains,
-            self._posture_weights, self._generator_reference, weights.force, self.contacts.corner_floor_n,
-            self._torque_limits, self._lower_limits, self._upper_limits, self._velocity_limits,
-            self.joint_limit_horizon_s, _MAX_JOINT_ACCELERATION,
+            state.trunk_rotation, state.trunk_angular_velocity, trunk_reference, trunk_rate, self._trunk_gains, force,
+            arm,
         )  # fmt: skip
-        tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale = problem[:10]
-        external = problem[12]
-        solution, status, iterations = None, DynamicsStatus.SOLVED, 0
+        after = (
+            com, relative, com_weight, relative_weight, self._trunk_weights, momentum_target, self._momentum_weights,
+            state.q[7:], state.v[6:], posture_q, posture_v, self._posture_gains, self._posture_weights,
+            self._generator_reference, weights.force, self.contacts.corner_floor_n, self._torque_limits,
+            self._lower_limits, self._upper_limits, self._velocity_limits, self.joint_limit_horizon_s,
+            _MAX_JOINT_ACCELERATION,
+        )  # fmt: skip
         if self._initialised and self.closed_form:
-            held, at_high, active, active_high = self._active_set
-            found, u, held, at_high, active, active_high = kernels.active_set_qp(
-                tasks, 1.0, gradient, equality, equality_target, low, high, rows, row_low, row_high, held, at_high,
-                active, active_high, _MULTIPLIER_TOLERANCE, CLOSED_FORM_ATTEMPTS,
+            # The usual tick: the previous tick's active set, or one near it, is the optimum's, and the whole tick
+            # is one compiled call.
+            found, tau, accelerations, forces, wrenches, rate, *active_set = kernels.dynamics_tick(
+                *before, state.corner_positions, state.com, *after, state.corner_arms, *self._active_set,
+                _MULTIPLIER_TOLERANCE, CLOSED_FORM_ATTEMPTS,
             )  # fmt: skip
             if found:
-                solution = u
-                self._active_set = held, at_high, active, active_high
+                self._active_set = tuple(active_set)
+                return DynamicsResult(tau, accelerations, forces.reshape(2, 4, 3), wrenches, rate,
+                                      DynamicsStatus.SOLVED, 0, (time.perf_counter() - start) * 1e6)  # fmt: skip
+        problem = kernels.dynamics_problem(*before, state.corner_positions - state.com, *after)
+        tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale = problem[:10]
+        external = problem[12]
+        # ProxQP: the first tick after a reset (to build its workspace from a real problem), and the ticks whose
+        # active set the closed form did not find. A warm start from a very different previous tick (a push
+        # begins or ends) can make it report the problem infeasible when it is not: then solved from nothing.
+        hessian = tasks.T @ tasks
+        hessian[np.diag_indices_from(hessian)] += 1.0
+        arrays = (hessian, gradient, equality, equality_target, rows, row_low, row_high, low, high)
+        solution, status, iterations = self._solve_qp(arrays)
         if solution is None:
-            # ProxQP: the first tick after a reset (to build its workspace from a real problem), and the ticks whose
-            # active set the closed form did not find. A warm start from a very different previous tick (a push
-            # begins or ends) can make it report the problem infeasible when it is not: then solved from nothing.
-            hessian = tasks.T @ tasks
-            hessian[np.diag_indices_from(hessian)] += 1.0
-            arrays = (hessian, gradient, equality, equality_target, rows, row_low, row_high, low, high)
-            solution, status, iterations = self._solve_qp(arrays)
-            if solution is None:
-                solution, status, more = self._solve_qp(arrays)
-                iterations += more
-            if solution is None:
-                # The joints' position limits can clash with the torque limits (a joint at its limit that cannot
-                # brake): the torque limits are physical, the position limits' acceleration bounds a model of them.
-                low[: nv - 6], high[: nv - 6] = -1e20, 1e20
-                solution, status, more = self._solve_qp(arrays)
-                iterations += more
-                status = DynamicsStatus.RELAXED if solution is not None else DynamicsStatus.FAILED
-            if solution is not None:
-                self._active_set = self._no_active_set
+            solution, status, more = self._solve_qp(arrays)
+            iterations += more
+        if solution is None:
+            # The joints' position limits can clash with the torque limits (a joint at its limit that cannot
+            # brake): the torque limits are physical, the position limits' acceleration bounds a model of them.
+            low[: nv - 6], high[: nv - 6] = -1e20, 1e20
+            solution, status, more = self._solve_qp(arrays)
+            iterations += more
+            status = DynamicsStatus.RELAXED if solution is not None else DynamicsStatus.FAILED
         if solution is None:
             self._new_workspace()
             nothing = np.zeros(nv - 6)
             return DynamicsResult(nothing, np.zeros(nv), np.zeros((2, 4, 3)), np.zeros((2, 6)), np.zeros(6),
                                   DynamicsStatus.FAILED, iterations, (time.perf_counter() - start) * 1e6)  # fmt: skip
+        # The next tick starts its active-set search from this solution's: started from none, it did not find the
+        # optimum of a sole that a push unloads (twenty generators at zero), and every tick went to ProxQP again.
+        self._active_set = _active_set_of(solution, low, high, rows, row_low, row_high, self._eps_abs)
         accelerations, forces = kernels.dynamics_solution(solution, scale, problem[10], problem[11],
                                                           self.contacts.generators, nv,
                                                           self.contacts.corner_floor_n)  # fmt: skip
@@ -523,6 +524,19 @@ class InverseDynamics:
             return None, DynamicsStatus.FAILED, iterations
         # The solver meets the bounds to its tolerance only: clipping makes them exact.
         return np.minimum(np.maximum(results.x, arrays[7]), arrays[8]), DynamicsStatus.SOLVED, iterations
+
+
+def _active_set_of(x, low, high, rows, row_low, row_high, tolerance: float) -> tuple[np.ndarray, ...]:
+    """The bounds and rows that a QP solution ``x`` meets (to ``tolerance``, relative to a bound's size), as
+    :func:`~dipmpc.wholebody.kernels.active_set_qp`'s guess: ``(held, at_high, active, active_high)``."""
+    at_low = x <= low + tolerance * (1.0 + np.abs(low))
+    at_high = x >= high - tolerance * (1.0 + np.abs(high))
+    held = np.flatnonzero(at_low | at_high)
+    values = rows @ x
+    row_at_low = values <= row_low + tolerance * (1.0 + np.abs(row_low))
+    row_at_high = values >= row_high - tolerance * (1.0 + np.abs(row_high))
+    active = np.flatnonzero(row_at_low | row_at_high)
+    return held, at_high[held], active, row_at_high[active]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

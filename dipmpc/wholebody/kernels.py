@@ -224,13 +224,15 @@ def active_set_qp(
     still ``damping I`` plus the tasks' few rows, which :func:`low_rank_equality_qp` solves without forming it. The
     guess is the optimum of the whole convex QP when every free variable and every other row is inside its bounds and
     every held variable's and active row's multiplier pushes against its bound (to ``tolerance``): the KKT
-    conditions. The search starts from the given guess (the previous tick's); if that does not fit, from none; then it
-    releases what pulls away from its bound and holds what crossed one; after ``attempts`` guesses it gives up.
+    conditions. The search starts from the given guess (the previous tick's), releasing what pulls away from its bound
+    and holding what crossed one; after half the ``attempts``, from none, the same way; after ``attempts`` guesses it
+    gives up.
     Returns ``(found, x, held, at_high, active, active_high)``.
     """
     n = gradient.size
     no_held, no_high = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_)
     k = equality.shape[0]
+    started_warm = held.size > 0 or active.size > 0
     for attempt in range(attempts):
         is_free = np.ones(n, dtype=np.bool_)
         x = np.zeros(n)
@@ -281,8 +283,10 @@ def active_set_qp(
         within |= is_active
         if inside.all() and pushing.all() and within.all() and holding.all():
             return True, x, held, at_high, active, active_high
-        if attempt == 0 and (held.size or active.size):
-            # The previous tick's guess no longer fits: start again from the problem without the inequalities.
+        if started_warm and attempt == attempts // 2 - 1:
+            # Half the attempts from the previous tick's guess did not find the optimum: the other half from the
+            # problem without the inequalities. (Starting over at once lost the optimum of a sole that a push
+            # unloads, twenty generators at zero, which a few changes to the previous guess find.)
             held, at_high = no_held, no_high
             active, active_high = no_held, no_high
             continue
@@ -577,7 +581,8 @@ def dynamics_kinematics(
     joint_jacobians, placements, supports, sole_references, v, com, upper_com, masses, com_velocity,
     upper_velocity_local, upper_drift_local, waist_rotation, ankles, corners, trunk_jacobian, sole_jacobians,
     sole_errors, sole_velocities, lower_com, upper_com_velocity, upper_drift, lower_com_velocity,
-    trunk_angular_velocity, ankle_point, corner_arms, corner_positions, contact,
+    trunk_angular_velocity, ankle_point, corner_arms, corner_positions, contact, trunk_rotation, sole_rotations,
+    sole_positions,
 ):
     """The position- and velocity-level quantities of :meth:`InverseDynamics.update` from one Pinocchio pass.
 
@@ -585,8 +590,12 @@ def dynamics_kinematics(
     (2 x 4 x 4); the subtree's velocity and drift come in the waist joint's frame (``waist_rotation`` turns them).
     Written in place: the frames' world-aligned Jacobians and velocities, the soles' errors to their references
     (world axes: the way to the reference's origin, and the rotation vector onto its orientation), the sub-CoMs and
-    their rates, the ankle point, the corners' arms and positions, and the contact map (:func:`contact_map`).
+    their rates, the ankle point, the corners' arms and positions, the contact map (:func:`contact_map`), and the
+    trunk's and the soles' rotations and the soles' origins.
     """
+    trunk_rotation[:] = placements[0, :3, :3]
+    sole_rotations[:] = placements[1:, :3, :3]
+    sole_positions[:] = placements[1:, :3, 3]
     frame_jacobian(joint_jacobians, placements[0], supports[0], False, trunk_jacobian)
     frame_jacobian(joint_jacobians, placements[1], supports[1], False, sole_jacobians[0:6])
     frame_jacobian(joint_jacobians, placements[2], supports[2], False, sole_jacobians[6:12])
@@ -892,3 +901,49 @@ def dynamics_outputs(mass_matrix, bias, external, contact, solution, corner_arms
         rate[4] += pz * fx - px * fz
         rate[5] += px * fy - py * fx
     return torques, wrenches, rate
+
+
+@njit
+def dynamics_tick(
+    mass_matrix, bias, contact, sole_jacobians, sole_errors, sole_velocities, sole_drifts, sole_gains, generators,
+    upper_jacobian, upper_drift, masses, gravity, trunk_jacobian, trunk_drift, trunk_rotation, trunk_angular_velocity,
+    trunk_reference, trunk_rate, trunk_gains, external_force, external_arm, corner_positions, com, com_target,
+    relative_target, com_weight, relative_weight, trunk_weights, momentum_target, momentum_weights, q_joints,
+    v_joints, posture_q, posture_v, posture_gains, posture_weights, generator_reference, generator_weight,
+    corner_floor_n, torque_limits, lower_limits, upper_limits, velocity_limits, limit_horizon_s, max_acceleration,
+    corner_arms, held, at_high, active, active_high, tolerance, attempts,
+):
+    """One tick of the whole-body inverse dynamics in one call, when the active set search finds its QP's optimum:
+    :func:`dynamics_problem` (its arguments, with the corner positions and the CoM instead of their differences),
+    :func:`active_set_qp` from the previous tick's active set, :func:`dynamics_solution` and
+    :func:`dynamics_outputs`.
+
+    Returns ``(found, torques, accelerations, forces, wrenches, rate, held, at_high, active, active_high)``; when
+    ``found`` is false only the four active-set arrays mean anything, and the caller builds the problem again for
+    ProxQP. The problem's own arrays never leave the compiled code: each array handed back to Python costs about a
+    microsecond, and the problem has thirteen.
+    """
+    (tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale, base_from_joints,
+     base_constant, external) = dynamics_problem(
+        mass_matrix, bias, contact, sole_jacobians, sole_errors, sole_velocities, sole_drifts, sole_gains, generators,
+        upper_jacobian, upper_drift, masses, gravity, trunk_jacobian, trunk_drift, trunk_rotation,
+        trunk_angular_velocity, trunk_reference, trunk_rate, trunk_gains, external_force, external_arm,
+        corner_positions - com, com_target, relative_target, com_weight, relative_weight, trunk_weights,
+        momentum_target, momentum_weights, q_joints, v_joints, posture_q, posture_v, posture_gains, posture_weights,
+        generator_reference, generator_weight, corner_floor_n, torque_limits, lower_limits, upper_limits,
+        velocity_limits, limit_horizon_s, max_acceleration,
+    )  # fmt: skip
+    found, u, held, at_high, active, active_high = active_set_qp(
+        tasks, 1.0, gradient, equality, equality_target, low, high, rows, row_low, row_high, held, at_high, active,
+        active_high, tolerance, attempts,
+    )  # fmt: skip
+    nv = mass_matrix.shape[0]
+    if not found:
+        return (False, np.zeros(nv - 6), np.zeros(nv), np.zeros(24), np.zeros((2, 6)), np.zeros(6), held, at_high,
+                active, active_high)  # fmt: skip
+    accelerations, forces = dynamics_solution(u, scale, base_from_joints, base_constant, generators, nv,
+                                              corner_floor_n)  # fmt: skip
+    torques, wrenches, rate = dynamics_outputs(mass_matrix, bias, external, contact,
+                                               np.concatenate((accelerations, forces)), corner_arms, corner_positions,
+                                               com)  # fmt: skip
+    return True, torques, accelerations, forces, wrenches, rate, held, at_high, active, active_high
