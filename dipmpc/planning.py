@@ -26,7 +26,7 @@ import signal
 import time
 import traceback
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -435,26 +435,53 @@ def pack_plan(plan, mpcs: dict, arrays: ArrayPacker) -> tuple:
             else:
                 values.append((_VALUE, value))
         packed.append((plane, type(planar), values))
-    return tuple(packed)
+    return plan.status, tuple(packed)
 
 
 def unpack_plan(packed: tuple, mpcs: dict, plan_type, arrays: ArrayUnpacker):
-    planes = {}
-    for plane, planar_type, values in packed:
-        mpc = mpcs[plane]
-        arguments = []
-        for kind, value in values:
-            if kind == _SHARED:
-                value = getattr(mpc, value)
-            elif kind == _ARRAY:
-                value = arrays.get(value)
-            elif kind == _NUMBER:
-                value = value[0](arrays.number(value[1]))
-            elif kind == _FLOATS:
-                value = dict(zip(value[0], arrays.get(value[1]).tolist()))
-            arguments.append(value)
-        planes[plane] = planar_type(*arguments)
-    return plan_type(planes)
+    """The plan :func:`pack_plan` packed. Its status is there at once; each plane's plan is built when first read
+    (the robot loop reads a plan's status every tick, its planes seldom, and building them costs the tick that takes
+    a plan tens of µs)."""
+    status, planes = packed
+    plan = plan_type(_PlanesToUnpack(planes, mpcs, arrays))
+    plan.__dict__["status"] = status  # Plan.status is a cached property: its value, known already
+    return plan
+
+
+class _PlanesToUnpack(Mapping):
+    """A plan's planes by name, each built from what crossed when first asked for."""
+
+    def __init__(self, packed: tuple, mpcs: dict, arrays: ArrayUnpacker):
+        self._packed = {plane: (planar_type, values) for plane, planar_type, values in packed}
+        self._mpcs, self._arrays = mpcs, arrays
+        self._built: dict = {}
+
+    def __getitem__(self, plane: str):
+        planar = self._built.get(plane)
+        if planar is None:
+            planar_type, values = self._packed[plane]
+            planar = self._built[plane] = planar_type(*(self._value(plane, kind, value) for kind, value in values))
+        return planar
+
+    def _value(self, plane: str, kind: int, value):
+        if kind == _SHARED:
+            return getattr(self._mpcs[plane], value)
+        if kind == _ARRAY:
+            return self._arrays.get(value)
+        if kind == _NUMBER:
+            return value[0](self._arrays.number(value[1]))
+        if kind == _FLOATS:
+            return dict(zip(value[0], self._arrays.get(value[1]).tolist()))
+        return value
+
+    def __iter__(self):
+        return iter(self._packed)
+
+    def __len__(self) -> int:
+        return len(self._packed)
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
 
 
 # What a packed plan's entries hold.

@@ -247,6 +247,7 @@ def test_a_packed_plan_comes_back_whole(configuration):
     packer = ArrayPacker(buffer)
     header = pickle.loads(pickle.dumps(planning.pack_plan(plan, mpc.mpcs, packer)))
     again = planning.unpack_plan(header, mpc.mpcs, Plan, ArrayUnpacker(packer.shapes, buffer[:packer.size].copy()))
+    assert again.status == plan.status and list(again.planes) == list(plan.planes)
     for plane in ("sagittal", "frontal"):
         before, after = plan.planes[plane], again.planes[plane]
         assert type(after) is type(before)
