@@ -488,24 +488,12 @@ class InverseDynamics:
         # The next tick starts its active-set search from this solution's: started from none, it did not find the
         # optimum of a sole that a push unloads (twenty generators at zero), and every tick went to ProxQP again.
         self._active_set = _active_set_of(solution, low, high, rows, row_low, row_high, self._eps_abs)
-        accelerations, forces = kernels.dynamics_solution(solution, scale, problem[10], problem[11],
-                                                          self.contacts.generators, nv,
-                                                          self.contacts.corner_floor_n)  # fmt: skip
-        combined = np.concatenate((accelerations, forces))
-        tau, wrenches, contact_rate = kernels.dynamics_outputs(
-            state.mass_matrix, state.bias, external, state.contact, combined, state.corner_arms, state.corner_positions,
-            state.com,
+        tau, accelerations, forces, wrenches, rate = kernels.dynamics_answer(
+            solution, scale, problem[10], problem[11], self.contacts.generators, self.contacts.corner_floor_n,
+            state.mass_matrix, state.bias, external, state.contact, state.corner_arms, state.corner_positions, state.com,
         )  # fmt: skip
-        return DynamicsResult(
-            tau_Nm=tau,
-            accelerations=accelerations,
-            corner_forces_n=forces.reshape(2, 4, 3),
-            sole_wrenches=wrenches,
-            contact_momentum_rate=contact_rate,
-            status=status,
-            iterations=iterations,
-            solve_time_us=(time.perf_counter() - start) * 1e6,
-        )
+        return DynamicsResult(tau, accelerations, forces.reshape(2, 4, 3), wrenches, rate, status, iterations,
+                              (time.perf_counter() - start) * 1e6)  # fmt: skip
 
     def _solve_qp(self, arrays) -> tuple[np.ndarray | None, DynamicsStatus, int]:
         qp = self._qp

@@ -915,8 +915,7 @@ def dynamics_tick(
 ):
     """One tick of the whole-body inverse dynamics in one call, when the active set search finds its QP's optimum:
     :func:`dynamics_problem` (its arguments, with the corner positions and the CoM instead of their differences),
-    :func:`active_set_qp` from the previous tick's active set, :func:`dynamics_solution` and
-    :func:`dynamics_outputs`.
+    :func:`active_set_qp` from the previous tick's active set, and :func:`dynamics_answer`.
 
     Returns ``(found, torques, accelerations, forces, wrenches, rate, held, at_high, active, active_high)``; when
     ``found`` is false only the four active-set arrays mean anything, and the caller builds the problem again for
@@ -937,13 +936,25 @@ def dynamics_tick(
         tasks, 1.0, gradient, equality, equality_target, low, high, rows, row_low, row_high, held, at_high, active,
         active_high, tolerance, attempts,
     )  # fmt: skip
-    nv = mass_matrix.shape[0]
     if not found:
+        nv = mass_matrix.shape[0]
         return (False, np.zeros(nv - 6), np.zeros(nv), np.zeros(24), np.zeros((2, 6)), np.zeros(6), held, at_high,
                 active, active_high)  # fmt: skip
-    accelerations, forces = dynamics_solution(u, scale, base_from_joints, base_constant, generators, nv,
-                                              corner_floor_n)  # fmt: skip
+    torques, accelerations, forces, wrenches, rate = dynamics_answer(
+        u, scale, base_from_joints, base_constant, generators, corner_floor_n, mass_matrix, bias, external, contact,
+        corner_arms, corner_positions, com,
+    )  # fmt: skip
+    return True, torques, accelerations, forces, wrenches, rate, held, at_high, active, active_high
+
+
+@njit
+def dynamics_answer(u, scale, base_from_joints, base_constant, generators, corner_floor_n, mass_matrix, bias, external,
+                    contact, corner_arms, corner_positions, com):  # fmt: skip
+    """What a scaled solution ``u`` of the inverse dynamics' QP commands: :func:`dynamics_solution`, then
+    :func:`dynamics_outputs`. Returns ``(torques, accelerations, forces, wrenches, rate)``."""
+    accelerations, forces = dynamics_solution(u, scale, base_from_joints, base_constant, generators,
+                                              mass_matrix.shape[0], corner_floor_n)  # fmt: skip
     torques, wrenches, rate = dynamics_outputs(mass_matrix, bias, external, contact,
                                                np.concatenate((accelerations, forces)), corner_arms, corner_positions,
                                                com)  # fmt: skip
-    return True, torques, accelerations, forces, wrenches, rate, held, at_high, active, active_high
+    return torques, accelerations, forces, wrenches, rate
