@@ -9,6 +9,7 @@ import pytest
 from conftest import cached_robot, random_configuration
 
 import dipmpc
+from dipmpc.bounds import ankle_bound_ns, push_geometry
 from dipmpc.sim import Simulation
 from dipmpc.wholebody import (
     DynamicsStatus,
@@ -159,9 +160,7 @@ def test_a_sole_the_push_unloads_is_asked_for_no_sideways_force(robot_name):
 def test_a_pushed_robot_leaves_its_qp_to_proxqp_on_few_ticks():
     """G1 pushed forward with half its ankle-only bound: a tick whose closed-form search misses the optimum goes to
     ProxQP (hundreds of µs more). The ticks after one start from ProxQP's active set and find it again; from none,
-    they missed it on 81 ticks of the recovery's first 1.5 s."""
-    from dipmpc.bounds import ankle_bound_ns, push_geometry
-
+    they missed it on 82 ticks of the recovery's first 1.5 s."""
     robot = cached_robot("g1")
     simulation = Simulation(robot)
     controller = dipmpc.BalanceController(robot, "full", tick_s=simulation.timestep_s, actuation="torque",

@@ -918,8 +918,8 @@ def dynamics_tick(
     :func:`active_set_qp` from the previous tick's active set, and :func:`dynamics_answer`.
 
     Returns ``(found, torques, accelerations, forces, wrenches, rate, held, at_high, active, active_high)``; when
-    ``found`` is false only the four active-set arrays mean anything, and the caller builds the problem again for
-    ProxQP. The problem's own arrays never leave the compiled code: each array handed back to Python costs about a
+    ``found`` is false nothing else means anything: the caller builds the problem again for ProxQP (a rare tick) and
+    keeps its previous active set. The problem's own arrays never leave the compiled code: each array handed back to Python costs about a
     microsecond, and the problem has thirteen.
     """
     (tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale, base_from_joints,
