@@ -18,7 +18,8 @@ import pinocchio as pin
 
 from .errors import ConfigurationError
 from .mapping import (
-    BOTH_PLANES_VALUES, PLANAR_VALUES, PendulumState, PlanarState, map_both_planes, map_both_planes_from_jacobians,
+    BOTH_PLANES_VALUES, PendulumState, PlanarState, map_both_planes, map_both_planes_from_jacobians,
+    pendulum_state_from_values,
 )
 from .pendulum import PendulumParameters
 from .robot_config import RobotConfig, example_robot_data_dir
@@ -97,6 +98,34 @@ class Humanoid:
         self._map_constants = (self.total_mass_kg / self.lower_mass_kg, self.upper_mass_kg / self.lower_mass_kg,
                                self.pendulum_parameters["sagittal"].l1_m, self.pendulum_parameters["sagittal"].l2_m)
         self._map_values = np.empty(BOTH_PLANES_VALUES)
+        self._ankle_supports = np.zeros((2, model.nv), dtype=bool)
+        for side, ankle in enumerate(self.ankle_joint_ids):
+            for joint in model.supports[ankle][1:]:
+                self._ankle_supports[side, model.idx_vs[joint] : model.idx_vs[joint] + model.nvs[joint]] = True
+        self._map_views = self._views_of(self.data)
+        self._motion_views = (None, ())
+
+    def _views_of(self, data: pin.Data) -> tuple:
+        """What the map reads from ``data`` after a pass over the model, as arrays that view it: the whole and upper
+        CoMs, the ankle and hip joints' origins, the ankle joints' rotations and spatial velocities' linear parts,
+        and the joints' stacked Jacobian.
+
+        Pinocchio's accessors (``data.oMi[i].translation``, ``data.com[i]``) cost about 0.6 µs each, a tenth of the
+        map; the views stay valid for ``data``'s lifetime, since its vectors never reallocate."""
+        (left, right), (hip_left, hip_right) = self.ankle_joint_ids, self.hip_joint_ids
+        oMi, com, velocities = data.oMi, data.com, data.v
+        return (com[0], com[self.waist_joint_id], oMi[left].translation, oMi[right].translation,
+                oMi[hip_left].translation, oMi[hip_right].translation, oMi[left].rotation, oMi[right].rotation,
+                velocities[left].linear, velocities[right].linear, data.J)  # fmt: skip
+
+    def __getstate__(self) -> dict:
+        # The views point into this object's Pinocchio data and would not follow a copy of it.
+        return {key: value for key, value in self.__dict__.items() if key not in ("_map_views", "_motion_views")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._map_views = self._views_of(self.data)
+        self._motion_views = (None, ())
 
     # --- structure -------------------------------------------------------------------------------------------
 
@@ -385,17 +414,15 @@ class Humanoid:
         q = self._check_configuration(q)
         v = self._zero_velocity if v is None else self._check_velocity(v)
         com_jacobian = pin.jacobianCenterOfMass(model, data, q, True)
-        (left, right), (hip_left, hip_right), waist, oMi, com = self.ankle_joint_ids, self.hip_joint_ids, \
-            self.waist_joint_id, data.oMi, data.com  # fmt: skip
-        # Copies: Pinocchio's CoM vectors are views into its data, which the next pass overwrites.
-        whole, upper, values = com[0].copy(), com[waist].copy(), self._map_values
+        whole, upper, ankle_left, ankle_right, hip_left, hip_right = self._map_views[:6]
+        values = self._map_values
         map_both_planes_from_jacobians(
-            whole, upper, com_jacobian, pin.getJacobianSubtreeCenterOfMass(model, data, waist),
-            pin.getJointJacobian(model, data, left, pin.LOCAL_WORLD_ALIGNED),
-            pin.getJointJacobian(model, data, right, pin.LOCAL_WORLD_ALIGNED), v, oMi[left].translation,
-            oMi[right].translation, oMi[hip_left].translation, oMi[hip_right].translation, *self._map_constants, values,
+            whole, upper, com_jacobian, pin.getJacobianSubtreeCenterOfMass(model, data, self.waist_joint_id),
+            self._map_views[-1], self._ankle_supports, v, ankle_left, ankle_right, hip_left, hip_right,
+            *self._map_constants, values,
         )  # fmt: skip
-        return self._pendulum_state(values, whole, upper)
+        # Copies: the CoMs are views into Pinocchio's data, which the next pass overwrites.
+        return pendulum_state_from_values(values, whole.copy(), upper.copy(), self.lower_mass_kg, self.upper_mass_kg)
 
     def pendulum_state_from_motion(self, data: pin.Data, com: np.ndarray, upper_com: np.ndarray,
                                    com_velocity: np.ndarray, upper_com_velocity: np.ndarray) -> PendulumState:  # fmt: skip
@@ -403,25 +430,17 @@ class Humanoid:
         this robot's model whose joint placements and velocities a forward pass at ``q, v`` has filled
         (``data.oMi``, ``data.v``), and the whole and upper CoMs' positions (3, m) and velocities (3, m/s), world
         axes. The same map as :meth:`pendulum_state`, without its own pass over the model."""
-        (left, right), (hip_left, hip_right) = self.ankle_joint_ids, self.hip_joint_ids
-        oMi, velocities, values = data.oMi, data.v, self._map_values
-        ankle_left, ankle_right = oMi[left], oMi[right]
+        if self._motion_views[0] is not data:
+            self._motion_views = (data, self._views_of(data))
+        _, _, ankle_left, ankle_right, hip_left, hip_right, rotation_left, rotation_right, velocity_left, \
+            velocity_right, _ = self._motion_views[1]  # fmt: skip
         # The ankle joints' origins' velocities in world axes: their placements' rotations turn the local ones.
-        ankle_rate = ankle_left.rotation @ velocities[left].linear + ankle_right.rotation @ velocities[right].linear
-        map_both_planes(
-            com, upper_com, com_velocity, upper_com_velocity, ankle_left.translation, ankle_right.translation,
-            ankle_rate, oMi[hip_left].translation, oMi[hip_right].translation, *self._map_constants, values,
-        )  # fmt: skip
-        return self._pendulum_state(values, np.array(com, dtype=float), np.array(upper_com, dtype=float))
-
-    def _pendulum_state(self, values: np.ndarray, com: np.ndarray, upper_com: np.ndarray) -> PendulumState:
-        """The state that :func:`~dipmpc.mapping.map_both_planes` wrote into ``values``, with the whole and upper
-        CoMs it was computed from (arrays this state may keep)."""
-        numbers = values.tolist()
-        return PendulumState(
-            PlanarState(*numbers[:PLANAR_VALUES]), PlanarState(*numbers[PLANAR_VALUES : 2 * PLANAR_VALUES]), com,
-            values[2 * PLANAR_VALUES :].copy(), upper_com, self.lower_mass_kg, self.upper_mass_kg,
-        )  # fmt: skip
+        ankle_rate = rotation_left @ velocity_left + rotation_right @ velocity_right
+        values = self._map_values
+        map_both_planes(com, upper_com, com_velocity, upper_com_velocity, ankle_left, ankle_right, ankle_rate,
+                        hip_left, hip_right, *self._map_constants, values)  # fmt: skip
+        return pendulum_state_from_values(values, np.array(com, dtype=float), np.array(upper_com, dtype=float),
+                                          self.lower_mass_kg, self.upper_mass_kg)  # fmt: skip
 
     def sub_coms_from_pendulum(
         self, sagittal: PlanarState, frontal: PlanarState, height_from: str = "mean"

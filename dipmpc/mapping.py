@@ -13,6 +13,7 @@ robot's hip point not lying at ``h`` (bent knees put the lower CoM off the ankle
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -147,6 +148,37 @@ PLANAR_VALUES = 14
 BOTH_PLANES_VALUES = 2 * PLANAR_VALUES + 3
 
 
+def _builder(cls):
+    """A function making an instance of the frozen, slotted dataclass ``cls`` from its fields' values in order.
+
+    A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` by name: 4 µs for a
+    :class:`PlanarState`, twice per map. The slots' own descriptors set the same fields in a third of that time."""
+    setters = tuple(cls.__dict__[field.name].__set__ for field in dataclasses.fields(cls))
+    new = object.__new__
+
+    def build(values):
+        instance = new(cls)
+        for set_field, value in zip(setters, values):
+            set_field(instance, value)
+        return instance
+
+    return build
+
+
+_planar_state = _builder(PlanarState)
+_pendulum_state = _builder(PendulumState)
+
+
+def pendulum_state_from_values(values: np.ndarray, com, upper_com, m1_kg: float, m2_kg: float) -> PendulumState:
+    """The state that :func:`map_both_planes` wrote into ``values``, with the whole and upper CoMs (3, m) it was
+    computed from (arrays the state keeps) and the lower and upper masses (kg)."""
+    numbers = values.tolist()
+    return _pendulum_state((
+        _planar_state(numbers[:PLANAR_VALUES]), _planar_state(numbers[PLANAR_VALUES : 2 * PLANAR_VALUES]), com,
+        values[2 * PLANAR_VALUES :].copy(), upper_com, m1_kg, m2_kg,
+    ))  # fmt: skip
+
+
 def planar_state(
     ankle, ankle_rate, lower_com, lower_com_rate, upper_com, upper_com_rate, hip_point, l1_m, l2_m
 ) -> PlanarState:
@@ -158,7 +190,7 @@ def planar_state(
         float(upper_com[0]), float(upper_com[1]), float(upper_com_rate[0]), float(upper_com_rate[1]),
         float(hip_point[0]), float(hip_point[1]), float(l1_m), float(l2_m),
     )  # fmt: skip
-    return PlanarState(*values.tolist())
+    return _planar_state(values.tolist())
 
 
 @njit
@@ -214,17 +246,26 @@ def map_both_planes(com, upper_com, com_rate, upper_com_rate, ankle_left, ankle_
 
 
 @njit
-def map_both_planes_from_jacobians(com, upper_com, com_jacobian, upper_jacobian, ankle_jacobian_left,
-                                   ankle_jacobian_right, v, ankle_left, ankle_right, hip_left, hip_right,
-                                   total_over_lower, upper_over_lower, l1_m, l2_m, out):  # fmt: skip
-    """:func:`map_both_planes` with the rates from the CoMs' Jacobians (3 x nv) and the ankle joints' (their first
-    three rows, world axes) times the velocity ``v`` (nv)."""
+def map_both_planes_from_jacobians(com, upper_com, com_jacobian, upper_jacobian, joint_jacobians, ankle_supports, v,
+                                   ankle_left, ankle_right, hip_left, hip_right, total_over_lower, upper_over_lower,
+                                   l1_m, l2_m, out):  # fmt: skip
+    """:func:`map_both_planes` with the rates from the CoMs' Jacobians (3 x nv) and the joints' stacked Jacobian
+    (6 x nv, Pinocchio's ``data.J``: each column a joint axis's spatial motion at the world origin) times the
+    velocity ``v`` (nv). ``ankle_supports`` (2 x nv) marks the columns that move the left and the right ankle."""
     rates = np.zeros((3, 3))
-    for row in range(3):
-        for column in range(v.shape[0]):
-            rates[0, row] += com_jacobian[row, column] * v[column]
-            rates[1, row] += upper_jacobian[row, column] * v[column]
-            rates[2, row] += (ankle_jacobian_left[row, column] + ankle_jacobian_right[row, column]) * v[column]
+    for column in range(v.shape[0]):
+        rate = v[column]
+        for row in range(3):
+            rates[0, row] += com_jacobian[row, column] * rate
+            rates[1, row] += upper_jacobian[row, column] * rate
+        for side in range(2):
+            if ankle_supports[side, column]:
+                # A point p moves at the origin's linear velocity plus the angular velocity cross p.
+                p = ankle_left if side == 0 else ankle_right
+                wx, wy, wz = joint_jacobians[3, column], joint_jacobians[4, column], joint_jacobians[5, column]
+                rates[2, 0] += (joint_jacobians[0, column] + wy * p[2] - wz * p[1]) * rate
+                rates[2, 1] += (joint_jacobians[1, column] + wz * p[0] - wx * p[2]) * rate
+                rates[2, 2] += (joint_jacobians[2, column] + wx * p[1] - wy * p[0]) * rate
     map_both_planes(com, upper_com, rates[0], rates[1], ankle_left, ankle_right, rates[2], hip_left, hip_right,
                     total_over_lower, upper_over_lower, l1_m, l2_m, out)  # fmt: skip
 

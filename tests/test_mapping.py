@@ -1,6 +1,7 @@
 """The body-to-pendulum map: exact total CoM, exact inverse, rates from the Jacobians (``docs/model.md``)."""
 
 import math
+import pickle
 
 import numpy as np
 import pinocchio as pin
@@ -135,3 +136,16 @@ def test_torque_loop_map_equals_the_map_from_the_configuration(robot):
         assert np.allclose(from_motion.plane(plane).q, direct.plane(plane).q, atol=1e-12, rtol=0)
         assert np.allclose(from_motion.plane(plane).dq, direct.plane(plane).dq, atol=1e-9, rtol=0)
     assert np.allclose(from_motion.lower_com_m, direct.lower_com_m, atol=1e-12, rtol=0)
+
+
+def test_a_copied_robot_maps_from_its_own_pinocchio_data(robot):
+    # The map reads Pinocchio's data through views; a copy must read its own data, not the original's.
+    rng = np.random.default_rng(7)
+    q, other, v = random_configuration(robot, rng), random_configuration(robot, rng), rng.normal(0.0, 0.5, robot.model.nv)
+    copied = pickle.loads(pickle.dumps(robot))
+    robot.pendulum_state(q)
+    from_copy, from_robot = copied.pendulum_state(other, v), robot.pendulum_state(other, v)
+    for plane in ("sagittal", "frontal"):
+        assert np.array_equal(from_copy.plane(plane).q, from_robot.plane(plane).q)
+        assert np.array_equal(from_copy.plane(plane).dq, from_robot.plane(plane).dq)
+    assert np.allclose(from_copy.com_m, robot.com(other), atol=1e-12, rtol=0)
