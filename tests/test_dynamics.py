@@ -1,6 +1,7 @@
 """The torque-level whole-body QP: its solutions meet their constraints, the closed form is ProxQP's optimum, feasible
 targets are met, and the soles' contact model and the external-force observer are what they say."""
 
+import copy
 import math
 
 import numpy as np
@@ -113,6 +114,21 @@ def test_the_pendulum_state_from_the_ticks_pass_is_the_robots_map(robot_name):
             np.testing.assert_allclose(shared.plane(plane).q, own.plane(plane).q, atol=1e-12)
             np.testing.assert_allclose(shared.plane(plane).dq, own.plane(plane).dq, atol=1e-12)
         np.testing.assert_allclose(shared.upper_com_m, own.upper_com_m, atol=1e-12)
+
+
+def test_a_copied_qp_computes_its_state_from_its_own_pinocchio_data():
+    # update reads Pinocchio's data through views; a copy must read its own data, not the original's.
+    robot = cached_robot("talos")
+    original = InverseDynamics(robot)
+    rng = np.random.default_rng(8)
+    original.update(*near_standing(robot, rng))
+    copied, fresh = copy.deepcopy(original), InverseDynamics(robot)
+    q, v = near_standing(robot, rng)
+    copied.update(q, v)
+    fresh.update(q, v)
+    for name in ("com", "upper_com", "com_velocity", "upper_com_velocity", "lower_com", "ankle_point", "sole_errors"):
+        np.testing.assert_allclose(getattr(copied.state, name), getattr(fresh.state, name), atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(copied.pendulum_state().sagittal.dq, fresh.pendulum_state().sagittal.dq, atol=1e-12)
 
 
 def test_the_closed_form_is_proxqps_optimum():

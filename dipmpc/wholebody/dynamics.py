@@ -328,8 +328,26 @@ class InverseDynamics:
         self._frame_ids = (self.trunk_frame_id, *robot.sole_frame_ids)
         self._placements = np.zeros((3, 4, 4))
         self._ankles = np.zeros((2, 3))
+        self._views = self._views_of(self._data)
         self._eps_abs, self._max_iterations = float(eps_abs), int(max_iterations)
         self.reset()
+
+    def _views_of(self, data: pin.Data) -> tuple:
+        """What :meth:`update` reads from ``data`` after its passes, as arrays that view it: the whole and upper
+        CoMs, the ankle joints' origins, the whole and upper CoMs' velocities, the upper CoM's acceleration, the
+        waist joint's rotation and the joints' stacked Jacobian. Each of Pinocchio's Python accessors costs about
+        0.6 µs; the views stay valid for ``data``'s lifetime, since its vectors never reallocate."""
+        waist, (left, right) = self.robot.waist_joint_id, self.robot.ankle_joint_ids
+        return (data.com[0], data.com[waist], data.oMi[left].translation, data.oMi[right].translation, data.vcom[0],
+                data.vcom[waist], data.acom[waist], data.oMi[waist].rotation, data.J)  # fmt: skip
+
+    def __getstate__(self) -> dict:
+        # The views point into this object's Pinocchio data and would not follow a copy of it.
+        return {key: value for key, value in self.__dict__.items() if key != "_views"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views = self._views_of(self._data)
 
     # --- references ----------------------------------------------------------------------------------------------
 
@@ -370,31 +388,31 @@ class InverseDynamics:
         """Compute the tick's kinematics and dynamics at the measured ``q`` (nq), ``v`` (nv): one pass over the
         model. Numbers in, numbers out: check that ``q`` and ``v`` are finite first."""
         model, data, robot, state = self._model, self._data, self.robot, self.state
+        com, upper_com, ankle_left, ankle_right, com_velocity, upper_com_velocity, upper_com_acceleration, \
+            waist_rotation, joint_jacobians = self._views  # fmt: skip
         state.q, state.v = q, v
-        waist = robot.waist_joint_id
         # Pinocchio hands back copies of its M and h: kept as they come, not copied once more.
         state.mass_matrix = pin.crba(model, data, q)
         state.bias = pin.nonLinearEffects(model, data, q, v)
         # The joints' Jacobians, the CoM and the subtree CoMs in the world frame, then the upper body's Jacobian.
         pin.jacobianCenterOfMass(model, data, q, True)
-        state.upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, waist)
-        state.com[:] = data.com[0]
-        state.upper_com[:] = data.com[waist]
+        state.upper_jacobian = pin.getJacobianSubtreeCenterOfMass(model, data, robot.waist_joint_id)
+        state.com[:] = com
+        state.upper_com[:] = upper_com
         placements = self._placements
         for row, frame_id in enumerate(self._frame_ids):
             placements[row] = pin.updateFramePlacement(model, data, frame_id).homogeneous
-        left_ankle, right_ankle = robot.ankle_joint_ids
-        self._ankles[0], self._ankles[1] = data.oMi[left_ankle].translation, data.oMi[right_ankle].translation
+        self._ankles[0], self._ankles[1] = ankle_left, ankle_right
         # The drifts J̇ v: one second-order pass with a = 0 (subtree quantities come in their joints' frames).
         pin.centerOfMass(model, data, q, v, self._zero_v, True)
-        state.com_velocity[:] = data.vcom[0]
+        state.com_velocity[:] = com_velocity
         state.angular_momentum[:] = pin.computeCentroidalMomentum(model, data).angular
         state.trunk_angular_drift[:] = pin.getFrameClassicalAcceleration(model, data, self.trunk_frame_id, _LWA).angular
         for side, frame_id in enumerate(robot.sole_frame_ids):
             state.sole_drifts[6 * side : 6 * side + 6] = pin.getFrameClassicalAcceleration(model, data, frame_id, _LWA).vector
         kernels.dynamics_kinematics(
-            data.J, placements, self._supports, self._sole_references, v, state.com, state.upper_com, self._masses,
-            state.com_velocity, data.vcom[waist], data.acom[waist], data.oMi[waist].rotation, self._ankles,
+            joint_jacobians, placements, self._supports, self._sole_references, v, state.com, state.upper_com,
+            self._masses, state.com_velocity, upper_com_velocity, upper_com_acceleration, waist_rotation, self._ankles,
             self.contacts.corners_m, state.trunk_jacobian, state.sole_jacobians, state.sole_errors,
             state.sole_velocities, state.lower_com, state.upper_com_velocity, state.upper_drift,
             state.lower_com_velocity, state.trunk_angular_velocity, state.ankle_point, state.corner_arms,
