@@ -30,12 +30,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import literal_unroll
 
 from .humanoid import Humanoid
 from .jit import njit
 from .mapping import PendulumState, planar_sub_coms
 from .mpc import PLANES, BalanceMPC, ObservedPush, Plan, PlanStatus
 from .planning import PLANNING, BackgroundPlanner, InlinePlanner, PlanCodec, PlannerStopped, pack_plan, unpack_plan
+from .records import builder
 from .wholebody import (
     DynamicsStatus,
     DynamicsTargets,
@@ -138,6 +140,10 @@ class Command:
         return state
 
 
+# Every torque tick makes one, with all its fields.
+_command = builder(Command)
+
+
 @functools.cache
 def _balancing_status(plan_status: str | None, ik_status, dynamics_status=None) -> ControllerStatus:
     """The status of a tick that balanced (one object per set of statuses: a tick need not build it)."""
@@ -150,12 +156,15 @@ def _balancing_status(plan_status: str | None, ik_status, dynamics_status=None) 
     )  # fmt: skip
 
 
+@njit
 def _finite(*vectors: np.ndarray) -> bool:
-    """Whether every entry is finite: a sum of squares is NaN or infinite when any entry is (or when the numbers
-    are absurd, beyond 1e150, which a robot loop must not command either). ~1 µs against ~5 for ``np.isfinite``."""
+    """Whether every entry of the 1-D arrays ``vectors`` is finite: a sum of squares is NaN or infinite when any
+    entry is (or when the numbers are absurd, beyond 1e150, which a robot loop must not command either). Compiled:
+    0.5 µs for three vectors, against 1.3 µs each for a NumPy dot product and 5 for ``np.isfinite``."""
     total = 0.0
-    for vector in vectors:
-        total += vector @ vector
+    for vector in literal_unroll(vectors):
+        for value in vector:
+            total += value * value
     return math.isfinite(total)
 
 
@@ -470,8 +479,9 @@ class BalanceController:
         """One control tick from the measured configuration ``q`` (nq) and velocity ``v`` (nv)."""
         start = time.perf_counter()
         model = self.robot.model
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
+        # Contiguous: the compiled checks below are made for such arrays (another layout would compile anew).
+        q = np.ascontiguousarray(q, dtype=float)
+        v = np.ascontiguousarray(v, dtype=float)
         if q.shape != (model.nq,) or v.shape != (model.nv,):
             raise ValueError(f"q and v must have shapes ({model.nq},) and ({model.nv},), got {q.shape} and {v.shape}")
         self._tick += 1
@@ -571,12 +581,12 @@ class BalanceController:
             return self._holding("the joint torques are not finite", start, state=pendulum, q=q, v=v)
         self._hold = _Hold(joint_q_ref.copy(), joint_v_ref, tau, None if configuration_ref is None
                            else configuration_ref.copy())  # fmt: skip
-        return Command(
+        return _command((
             self._hold.q_ref, joint_v_ref, tau, _balancing_status(plan_status, None, result.status), pendulum,
             self._plan, self._hold.configuration, time.perf_counter() - start,
             observer.force_n.copy() if pushing else np.zeros(3), observer.push_height_above_com_m(),
             observer.bandwidth_hz, plan_age_s,
-        )  # fmt: skip
+        ))  # fmt: skip
 
     def _reset_reference(self, q: np.ndarray) -> None:
         """Start the IK's reference motion over from ``q`` (in the planner's process too)."""

@@ -13,13 +13,13 @@ robot's hip point not lying at ``h`` (bent knees put the lower CoM off the ankle
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .jit import njit
+from .records import builder
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,25 +148,9 @@ PLANAR_VALUES = 14
 BOTH_PLANES_VALUES = 2 * PLANAR_VALUES + 3
 
 
-def _builder(cls):
-    """A function making an instance of the frozen, slotted dataclass ``cls`` from its fields' values in order.
-
-    A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` by name: 4 µs for a
-    :class:`PlanarState`, twice per map. The slots' own descriptors set the same fields in a third of that time."""
-    setters = tuple(cls.__dict__[field.name].__set__ for field in dataclasses.fields(cls))
-    new = object.__new__
-
-    def build(values):
-        instance = new(cls)
-        for set_field, value in zip(setters, values):
-            set_field(instance, value)
-        return instance
-
-    return build
-
-
-_planar_state = _builder(PlanarState)
-_pendulum_state = _builder(PendulumState)
+# The map makes three of these per call.
+_planar_state = builder(PlanarState)
+_pendulum_state = builder(PendulumState)
 
 
 def pendulum_state_from_values(values: np.ndarray, com, upper_com, m1_kg: float, m2_kg: float) -> PendulumState:
