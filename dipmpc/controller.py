@@ -423,6 +423,8 @@ class BalanceController:
         # references hold the first interval's accelerations up to its end.
         self._planner = None
         if self.mpc is not None:
+            # The QP's first solve from nothing would be the first tick's, five times a later plan's.
+            self.mpc.warm_up(robot.pendulum_state(robot.q_standing))
             first_interval_s = min(mpc.problem.dt_s for mpc in self.mpc.mpcs.values())
             ticks = self.mpc_every + self.plan_latency_ticks + 2
             self._plan_times_s = np.minimum(np.arange(ticks) * self.tick_s, first_interval_s)
@@ -435,7 +437,13 @@ class BalanceController:
                 _load_planning_kernels(arguments, self.torque_mode)
                 # Forked last, once everything the worker plans with is built.
                 self._planner = BackgroundPlanner(self._make_plan, self._reset_reference, _PlanCodec(self),
-                                                  self.plan_latency_ticks)  # fmt: skip
+                                                  self.plan_latency_ticks, self._warm_up_worker)  # fmt: skip
+
+    def _warm_up_worker(self) -> None:
+        """Run by a new background worker before its first plan. A forked worker shares this process's memory
+        until it writes to it, and each page's first write then costs a copy: its first plans took 4–12 ms instead
+        of 1–2 (TALOS). Warming its MPC up writes the MPC's pages once and leaves it as it was."""
+        self.mpc.warm_up(self.robot.pendulum_state(self.robot.q_standing))
 
     def close(self) -> None:
         """End the background planner's worker process (nothing to do planning inline). The controller then plans

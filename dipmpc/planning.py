@@ -71,6 +71,7 @@ class BackgroundPlanner:
         reset: Called in the worker with :meth:`reset`'s arguments (picklable).
         codec: How requests and answers cross (see :class:`PlanCodec`): only objects both processes do not hold.
         latency_ticks: How many ticks after its request a plan is taken (>= 1).
+        warm_up: Called in the worker before it takes requests (the planner is built once it has returned).
 
     The worker is a fork of the process that builds the planner, made at once: it holds a copy of everything
     ``work`` uses as it is then. Requests and answers cross through memory the two processes share, each signalled
@@ -79,7 +80,7 @@ class BackgroundPlanner:
     dies.
     """
 
-    def __init__(self, work, reset, codec: "PlanCodec", latency_ticks: int):
+    def __init__(self, work, reset, codec: "PlanCodec", latency_ticks: int, warm_up=None):
         if not hasattr(os, "fork"):
             raise RuntimeError(
                 "planning='background' forks a worker process, which this platform cannot: use planning='inline'"
@@ -90,8 +91,9 @@ class BackgroundPlanner:
         self._pending = 0
         self._mailbox = mailbox = _Mailbox(codec.request_size)
         # Not a multiprocessing.Process: it would hold on to ``work`` (the controller) in this process.
-        self._process = _Worker(_serve, (mailbox, work, reset, codec, os.getpid()))
+        self._process = _Worker(_serve, (mailbox, work, reset, codec, os.getpid(), warm_up))
         self._finalizer = weakref.finalize(self, _stop, self._process, mailbox)
+        self._wait()  # until the worker is ready
 
     def request(self, *arguments) -> None:
         """Ask for a plan (at most one at a time: :meth:`collect` it before the next)."""
@@ -278,11 +280,17 @@ class _Mailbox:
         return len(data)
 
 
-def _serve(mailbox: _Mailbox, work, reset, codec: PlanCodec, parent_pid: int) -> None:
-    """The worker's loop: answer requests in order until told to stop."""
+def _serve(mailbox: _Mailbox, work, reset, codec: PlanCodec, parent_pid: int, warm_up) -> None:
+    """The worker's loop: warm up, say so, then answer requests in order until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the robot loop's to handle
     die_with_parent(parent_pid)
     _yield_to_the_loop()
+    if warm_up is not None:
+        try:
+            warm_up()
+        except Exception:  # only slower first plans: the plans themselves say whether they fail
+            traceback.print_exc()
+    mailbox.reply(_RESET)
     while True:
         kind, values = mailbox.next_request()
         if kind == _STOP:

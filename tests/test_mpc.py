@@ -884,3 +884,18 @@ def test_a_stalled_warm_start_is_solved_again_from_nothing():
     assert not any(tick.plan.status == PlanStatus.FAILED for tick in ticks)
     assert run.survived, run.reason
     assert max(tick.plan.iterations for tick in ticks) > mpc._backend.qp.settings.max_iter  # the retry happened
+
+
+def test_a_warmed_up_mpc_plans_as_a_fresh_one_in_fewer_iterations():
+    # BalanceController warms its MPC up at standing, so that its first tick does not solve from nothing.
+    robot = cached_robot("talos")
+    standing = robot.pendulum_state(robot.q_standing)
+    fresh, warmed = BalanceMPC.for_robot(robot, "full"), BalanceMPC.for_robot(robot, "full")
+    warmed.warm_up(standing)
+    nudge, rate = np.array([0.01, -0.01, 0.0, 0.0]), np.array([0.05, -0.05, 0.0, 0.0])
+    state = {plane: (standing.plane(plane).q + nudge, standing.plane(plane).dq + rate) for plane in PLANES}
+    cold, warm = fresh.solve(state), warmed.solve(state)
+    for plane in PLANES:
+        assert warm.planes[plane].status == cold.planes[plane].status == PlanStatus.OPTIMAL
+        np.testing.assert_allclose(warm.planes[plane].q, cold.planes[plane].q, atol=1e-4)
+    assert warm.planes["sagittal"].iterations < cold.planes["sagittal"].iterations / 2

@@ -256,3 +256,43 @@ def test_a_packed_plan_comes_back_whole(configuration):
         assert type(after.iterations) is int
         np.testing.assert_array_equal(after.q, before.q)
         np.testing.assert_array_equal(after.cop_m, before.cop_m)
+
+
+class _Numbers(planning.PlanCodec):
+    """Requests and answers of one number each, for a planner that is not a controller's."""
+
+    request_size = 1
+
+    def write_request(self, arguments, floats) -> None:
+        floats[0] = arguments[0]
+
+    def read_request(self, floats) -> tuple:
+        return (float(floats[0]),)
+
+    def pack(self, answer, arrays):
+        return answer
+
+    def unpack(self, values, arrays):
+        return values
+
+
+def test_a_worker_warms_up_before_its_first_request_and_a_failing_warm_up_only_warns():
+    warmed_in = []
+
+    def warm_up():
+        warmed_in.append(os.getpid())
+
+    planner = planning.BackgroundPlanner(lambda x: (2.0 * x, list(warmed_in)), lambda: None, _Numbers(), 1, warm_up)
+    planner.request(1.5)
+    answer, worker_saw = planner.collect()
+    planner.close()
+    assert answer == 3.0 and len(worker_saw) == 1 and worker_saw[0] != os.getpid()
+    assert warmed_in == []  # it ran in the worker, not here
+
+    def failing_warm_up():
+        raise RuntimeError("no warm-up")
+
+    planner = planning.BackgroundPlanner(lambda x: (x, []), lambda: None, _Numbers(), 1, failing_warm_up)
+    planner.request(4.0)
+    assert planner.collect() == (4.0, [])
+    planner.close()

@@ -307,6 +307,13 @@ class PlanarMPC:
         self._previous, self._previous_is_fresh = plan, True
         return plan
 
+    def warm_up(self, q, dq) -> None:
+        """Solve once at ``(q, q̇)`` (a standing state) and keep only the QP workspace's solution, from which the
+        next solve then starts: the first plan after a cold start takes tens of iterations (TALOS's sagittal
+        plane: 54, about 5 ms), one warm-started near standing a few. Nothing else of that solve is kept."""
+        self.solve(q, dq)
+        self._previous, self._previous_is_fresh = None, False
+
     def _fallback(self, x0, status, slack, start, iterations) -> PlanarPlan:
         """When no plan can be computed: keep the previous plan's accelerations (none before the first plan)."""
         problem = self.problem
@@ -541,6 +548,13 @@ class BalanceMPC:
             else:
                 plans[plane] = mpc.solve(q, dq, push.force_n, None, push.ahead_s, push.height_m)
         return Plan(plans)
+
+
+    def warm_up(self, state: PendulumState) -> None:
+        """:meth:`PlanarMPC.warm_up` every plane at ``state``: the next plan then costs what later ones do."""
+        for plane, mpc in self.mpcs.items():
+            planar = state.plane(plane)
+            mpc.warm_up(planar.q, planar.dq)
 
 
 def _zero_slack() -> dict[str, float]:
