@@ -419,12 +419,12 @@ class BalanceController:
                 (robot.pendulum_parameters[plane].inertia1_kgm2, robot.pendulum_parameters[plane].inertia2_kgm2)
                 for plane in PLANES
             )  # fmt: skip
-        # The times after the state a plan starts from (s) of the ticks that use it, for its sub-CoM targets: the
-        # references hold the first interval's accelerations up to its end.
         self._planner = None
         if self.mpc is not None:
             # The QP's first solve from nothing would be the first tick's, five times a later plan's.
             self.mpc.warm_up(robot.pendulum_state(robot.q_standing))
+            # The times after the state a plan starts from (s) of the ticks that use it, for its sub-CoM targets:
+            # the references hold the first interval's accelerations up to its end.
             first_interval_s = min(mpc.problem.dt_s for mpc in self.mpc.mpcs.values())
             ticks = self.mpc_every + self.plan_latency_ticks + 2
             self._plan_times_s = np.minimum(np.arange(ticks) * self.tick_s, first_interval_s)

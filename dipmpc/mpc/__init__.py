@@ -308,10 +308,13 @@ class PlanarMPC:
         return plan
 
     def warm_up(self, q, dq) -> None:
-        """Solve once at ``(q, q̇)`` (a standing state) and keep only the QP workspace's solution, from which the
-        next solve then starts: the first plan after a cold start takes tens of iterations (TALOS's sagittal
-        plane: 54, about 5 ms), one warm-started near standing a few. Nothing else of that solve is kept."""
-        self.solve(q, dq)
+        """Solve at ``(q, q̇)`` (a standing state) and keep only the QP workspace's solution, from which the next
+        solve then starts: the first plan after a cold start takes tens of iterations (TALOS's sagittal plane: 54,
+        about 5 ms), one warm-started near standing a few. Nothing else of these solves is kept. Solved twice, the
+        second along the first's plan as later solves go, so that a forked worker has written what both kinds of
+        solve write."""
+        for _ in range(2):
+            self.solve(q, dq)
         self._previous, self._previous_is_fresh = None, False
 
     def _fallback(self, x0, status, slack, start, iterations) -> PlanarPlan:
