@@ -25,6 +25,7 @@ from dipmpc.limits import planar_limits
 from dipmpc.mpc import (
     CONFIGURATIONS, PLANES, SLACK_TOLERANCE, STRATEGIES, BalanceMPC, DisturbanceObserver, PlanarMPC, PlanStatus,
 )
+from dipmpc.mpc import solvers
 from dipmpc.pendulum import ReconfigurablePendulum, compiled_push_forces, forces_and_reaction
 from dipmpc.template import Push, TemplateSimulator
 
@@ -880,10 +881,19 @@ def test_a_stalled_warm_start_is_solved_again_from_nothing():
     # the first interval's CoP is kept inside the support should the push stop.)
     c = case("talos", "forward")
     mpc = c.mpc("full")
+    backend = mpc._backend
+    given_up_after, start_cold = [], backend._start_cold
+
+    def recording_start_cold(*arguments):
+        given_up_after.append(int(backend.qp.results.info.iter_ext))
+        start_cold(*arguments)
+
+    backend._start_cold = recording_start_cold
     run, ticks = run_closed_loop(c, mpc, 0.9, duration_s=0.5)
     assert not any(tick.plan.status == PlanStatus.FAILED for tick in ticks)
     assert run.survived, run.reason
-    assert max(tick.plan.iterations for tick in ticks) > mpc._backend.qp.settings.max_iter  # the retry happened
+    # The retry happened, and only after the warm start's own cap of outer iterations, below the cold one's.
+    assert given_up_after and max(given_up_after) <= backend.qp.settings.max_iter < solvers._MAX_ITERATIONS
 
 
 def test_a_warmed_up_mpc_plans_as_a_fresh_one_in_fewer_iterations():

@@ -12,6 +12,11 @@ _TOLERANCE = 1e-5
 # ProxQP's caps of outer iterations, and of inner ones per outer (see ProxsuiteBackend).
 _MAX_ITERATIONS = 150
 _MAX_INNER_ITERATIONS = 20
+# The cap of outer iterations of a warm-started solve, after which it starts over cold. Measured on TALOS and G1
+# pushed under full (0.5-1.05 of the ankle bound, 2000 solves): a warm start that converges takes at most 22 outer
+# iterations (99 % within 14); one that stalls ran all 150 (1 000-3 000 inner iterations, up to 45 ms on the tick)
+# before its cold retry took its usual 20-60.
+_MAX_WARM_ITERATIONS = 40
 
 
 class ProxsuiteBackend:
@@ -34,7 +39,7 @@ class ProxsuiteBackend:
         settings.eps_rel = 0.0
         # A tick must end in bounded time: ProxQP's default caps let a hard instance (a robot already falling, its
         # state far outside every constraint) run for seconds; a normal tick takes 5 to 60 iterations.
-        settings.max_iter = _MAX_ITERATIONS
+        settings.max_iter = _MAX_WARM_ITERATIONS if warm_start else _MAX_ITERATIONS
         settings.max_iter_in = _MAX_INNER_ITERATIONS
         # The slacks make every instance feasible, so an infeasibility verdict is a false alarm (it happens
         # when warm-starting from a plan with other active constraints): turn the detection off.
@@ -72,12 +77,13 @@ class ProxsuiteBackend:
 
     def _start_cold(self, gradient, constraints, lower, upper) -> None:
         problem, settings = self.problem, self.qp.settings
-        warm = settings.initial_guess
+        warm, warm_cap = settings.initial_guess, settings.max_iter
         settings.initial_guess = self._proxqp.InitialGuess.NO_INITIAL_GUESS
+        settings.max_iter = _MAX_ITERATIONS
         self.qp.init(problem.hessian, gradient, None, None, constraints, lower, upper,
                      problem.variable_lower, problem.variable_upper)  # fmt: skip
         self.qp.solve()
-        settings.initial_guess = warm
+        settings.initial_guess, settings.max_iter = warm, warm_cap
 
 
 class QpsolversBackend:
