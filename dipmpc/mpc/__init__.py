@@ -552,7 +552,6 @@ class BalanceMPC:
                 plans[plane] = mpc.solve(q, dq, push.force_n, None, push.ahead_s, push.height_m)
         return Plan(plans)
 
-
     def warm_up(self, state: PendulumState) -> None:
         """:meth:`PlanarMPC.warm_up` every plane at ``state``: the next plan then costs what later ones do."""
         for plane, mpc in self.mpcs.items():

@@ -489,6 +489,13 @@ class NonlinearMPC:
     servo_acceleration = PlanarMPC.servo_acceleration
     control = PlanarMPC.control
 
+    def warm_up(self, q, dq) -> None:
+        """As :meth:`dipmpc.mpc.PlanarMPC.warm_up`: two solves at a standing state, of which only the QP workspace
+        keeps a trace (the next solve starts its SQP from nothing, as a fresh MPC's would)."""
+        for _ in range(2):
+            self.solve(q, dq)
+        self._previous = None
+
     def solve(self, q, dq, external_force_n: float = 0.0, servo_acceleration=None, push_ahead_s: float = 0.0,
               push_height_m: float | None = None) -> NonlinearPlan:
         """Plan from the current pendulum state ``(q, q̇)``; never raises on a bad numeric state (arguments as for

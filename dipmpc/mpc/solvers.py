@@ -38,7 +38,8 @@ class ProxsuiteBackend:
         settings.eps_abs = _TOLERANCE
         settings.eps_rel = 0.0
         # A tick must end in bounded time: ProxQP's default caps let a hard instance (a robot already falling, its
-        # state far outside every constraint) run for seconds; a normal tick takes 5 to 60 iterations.
+        # state far outside every constraint) run for seconds; a normal tick takes 5 to 60 iterations. A warm start
+        # has a cap of its own, lower: one that stalls starts over cold (_start_cold).
         settings.max_iter = _MAX_WARM_ITERATIONS if warm_start else _MAX_ITERATIONS
         settings.max_iter_in = _MAX_INNER_ITERATIONS
         # The slacks make every instance feasible, so an infeasibility verdict is a false alarm (it happens
