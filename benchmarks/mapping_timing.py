@@ -59,7 +59,8 @@ def main(argv=None) -> int:
             "ratio_spread": [float(ratios.min()), float(ratios.max())],
             "target_ratio": TARGET_RATIO,
         })  # fmt: skip
-    print(f"{'robot':<7} {'nv':>3} {'median µs':>10} {'p99 µs':>8} {'batches µs':>14} {'jacobianCoM µs':>15} {'ratio':>6} {'ratios':>9} {'target':>7}")
+    print(f"{'robot':<7} {'nv':>3} {'median µs':>10} {'p99 µs':>8} {'batches µs':>14} {'jacobianCoM µs':>15} "
+          f"{'ratio':>6} {'ratios':>9} {'target':>7}")
     for row in rows:
         target = f"<= {row['target_ratio']:g}"
         spread = f"{row['batch_spread_us'][0]:.1f}-{row['batch_spread_us'][1]:.1f}"

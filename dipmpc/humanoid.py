@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -105,18 +106,16 @@ class Humanoid:
         self._map_views = self._views_of(self.data)
         self._motion_views = (None, ())
 
-    def _views_of(self, data: pin.Data) -> tuple:
-        """What the map reads from ``data`` after a pass over the model, as arrays that view it: the whole and upper
-        CoMs, the ankle and hip joints' origins, the ankle joints' rotations and spatial velocities' linear parts,
-        and the joints' stacked Jacobian.
+    def _views_of(self, data: pin.Data) -> "_MapViews":
+        """What the map reads from ``data`` after a pass over the model, as arrays that view it.
 
         Pinocchio's accessors (``data.oMi[i].translation``, ``data.com[i]``) cost about 0.6 µs each, a tenth of the
         map; the views stay valid for ``data``'s lifetime, since its vectors never reallocate."""
         (left, right), (hip_left, hip_right) = self.ankle_joint_ids, self.hip_joint_ids
         oMi, com, velocities = data.oMi, data.com, data.v
-        return (com[0], com[self.waist_joint_id], oMi[left].translation, oMi[right].translation,
-                oMi[hip_left].translation, oMi[hip_right].translation, oMi[left].rotation, oMi[right].rotation,
-                velocities[left].linear, velocities[right].linear, data.J)  # fmt: skip
+        return _MapViews(com[0], com[self.waist_joint_id], oMi[left].translation, oMi[right].translation,
+                         oMi[hip_left].translation, oMi[hip_right].translation, oMi[left].rotation,
+                         oMi[right].rotation, velocities[left].linear, velocities[right].linear, data.J)  # fmt: skip
 
     def __getstate__(self) -> dict:
         # The views point into this object's Pinocchio data and would not follow a copy of it.
@@ -414,15 +413,16 @@ class Humanoid:
         q = self._check_configuration(q)
         v = self._zero_velocity if v is None else self._check_velocity(v)
         com_jacobian = pin.jacobianCenterOfMass(model, data, q, True)
-        whole, upper, ankle_left, ankle_right, hip_left, hip_right = self._map_views[:6]
-        values = self._map_values
+        views, values = self._map_views, self._map_values
         map_both_planes_from_jacobians(
-            whole, upper, com_jacobian, pin.getJacobianSubtreeCenterOfMass(model, data, self.waist_joint_id),
-            self._map_views[-1], self._ankle_supports, v, ankle_left, ankle_right, hip_left, hip_right,
+            views.com, views.upper_com, com_jacobian,
+            pin.getJacobianSubtreeCenterOfMass(model, data, self.waist_joint_id), views.joint_jacobians,
+            self._ankle_supports, v, views.ankle_left, views.ankle_right, views.hip_left, views.hip_right,
             *self._map_constants, values,
         )  # fmt: skip
         # Copies: the CoMs are views into Pinocchio's data, which the next pass overwrites.
-        return pendulum_state_from_values(values, whole.copy(), upper.copy(), self.lower_mass_kg, self.upper_mass_kg)
+        return pendulum_state_from_values(values, views.com.copy(), views.upper_com.copy(), self.lower_mass_kg,
+                                          self.upper_mass_kg)  # fmt: skip
 
     def pendulum_state_from_motion(self, data: pin.Data, com: np.ndarray, upper_com: np.ndarray,
                                    com_velocity: np.ndarray, upper_com_velocity: np.ndarray) -> PendulumState:  # fmt: skip
@@ -432,13 +432,11 @@ class Humanoid:
         axes. The same map as :meth:`pendulum_state`, without its own pass over the model."""
         if self._motion_views[0] is not data:
             self._motion_views = (data, self._views_of(data))
-        _, _, ankle_left, ankle_right, hip_left, hip_right, rotation_left, rotation_right, velocity_left, \
-            velocity_right, _ = self._motion_views[1]  # fmt: skip
+        views, values = self._motion_views[1], self._map_values
         # The ankle joints' origins' velocities in world axes: their placements' rotations turn the local ones.
-        ankle_rate = rotation_left @ velocity_left + rotation_right @ velocity_right
-        values = self._map_values
-        map_both_planes(com, upper_com, com_velocity, upper_com_velocity, ankle_left, ankle_right, ankle_rate,
-                        hip_left, hip_right, *self._map_constants, values)  # fmt: skip
+        ankle_rate = views.rotation_left @ views.velocity_left + views.rotation_right @ views.velocity_right
+        map_both_planes(com, upper_com, com_velocity, upper_com_velocity, views.ankle_left, views.ankle_right,
+                        ankle_rate, views.hip_left, views.hip_right, *self._map_constants, values)  # fmt: skip
         return pendulum_state_from_values(values, np.array(com, dtype=float), np.array(upper_com, dtype=float),
                                           self.lower_mass_kg, self.upper_mass_kg)  # fmt: skip
 
@@ -485,6 +483,24 @@ class Humanoid:
             f"Humanoid({self.name!r}, {self.total_mass_kg:.2f} kg = {self.lower_mass_kg:.2f} lower "
             f"+ {self.upper_mass_kg:.2f} upper, nq={self.model.nq}, nv={self.model.nv})"
         )
+
+
+class _MapViews(NamedTuple):
+    """Arrays viewing a Pinocchio data's members that the map reads (see :meth:`Humanoid._views_of`): the whole and
+    upper CoMs, the ankle and hip joints' origins, the ankle joints' rotations and the linear parts of their
+    spatial velocities (their own frames), and the joints' stacked Jacobian (6 x nv)."""
+
+    com: np.ndarray
+    upper_com: np.ndarray
+    ankle_left: np.ndarray
+    ankle_right: np.ndarray
+    hip_left: np.ndarray
+    hip_right: np.ndarray
+    rotation_left: np.ndarray
+    rotation_right: np.ndarray
+    velocity_left: np.ndarray
+    velocity_right: np.ndarray
+    joint_jacobians: np.ndarray
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:

@@ -141,7 +141,8 @@ def test_torque_loop_map_equals_the_map_from_the_configuration(robot):
 def test_a_copied_robot_maps_from_its_own_pinocchio_data(robot):
     # The map reads Pinocchio's data through views; a copy must read its own data, not the original's.
     rng = np.random.default_rng(7)
-    q, other, v = random_configuration(robot, rng), random_configuration(robot, rng), rng.normal(0.0, 0.5, robot.model.nv)
+    q, other = random_configuration(robot, rng), random_configuration(robot, rng)
+    v = rng.normal(0.0, 0.5, robot.model.nv)
     copied = pickle.loads(pickle.dumps(robot))
     robot.pendulum_state(q)
     from_copy, from_robot = copied.pendulum_state(other, v), robot.pendulum_state(other, v)

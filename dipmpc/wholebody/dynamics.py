@@ -508,7 +508,8 @@ class InverseDynamics:
         self._active_set = _active_set_of(solution, low, high, rows, row_low, row_high, self._eps_abs)
         tau, accelerations, forces, wrenches, rate = kernels.dynamics_answer(
             solution, scale, problem[10], problem[11], self.contacts.generators, self.contacts.corner_floor_n,
-            state.mass_matrix, state.bias, external, state.contact, state.corner_arms, state.corner_positions, state.com,
+            state.mass_matrix, state.bias, external, state.contact, state.corner_arms, state.corner_positions,
+            state.com,
         )  # fmt: skip
         return DynamicsResult(tau, accelerations, forces.reshape(2, 4, 3), wrenches, rate, status, iterations,
                               (time.perf_counter() - start) * 1e6)  # fmt: skip

@@ -919,8 +919,8 @@ def dynamics_tick(
 
     Returns ``(found, torques, accelerations, forces, wrenches, rate, held, at_high, active, active_high)``; when
     ``found`` is false nothing else means anything: the caller builds the problem again for ProxQP (a rare tick) and
-    keeps its previous active set. The problem's own arrays never leave the compiled code: each array handed back to Python costs about a
-    microsecond, and the problem has thirteen.
+    keeps its previous active set. The problem's own arrays never leave the compiled code: each array handed back
+    to Python costs about a microsecond, and the problem has thirteen.
     """
     (tasks, gradient, equality, equality_target, low, high, rows, row_low, row_high, scale, base_from_joints,
      base_constant, external) = dynamics_problem(
