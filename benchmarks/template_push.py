@@ -6,6 +6,8 @@ largest impulse of a 0.1 s push that the MPC recovers from on the template simul
 - the analytic ankle bound and ankle + hip bound for the same push (:mod:`dipmpc.bounds`),
 - the offline optimum: the largest push a trajectory optimisation over the same nonlinear template, with the
   same constraints and frozen coordinates, recovers from (:mod:`dipmpc.optimum`) — the model's true limit.
+  Its trajectory holds the CoP on the support's edge for most of its recovery; ``--optimum-cop-margin`` keeps it that
+  far (m) inside, the limit of a controller that keeps such a margin.
 
 ``--push-height`` says where the push acts: ``torso`` (the default) where ``dipmpc bench push`` pushes the robot,
 the CoM of its heaviest trunk body (above the hip: the template is pushed on rod 2), with the bounds of the robot
@@ -24,7 +26,7 @@ strategy, the bound, the template's optimum and J_max and the robot's J_max side
 of its template the robot keeps. ``--from-json`` reprints a table from an earlier ``--json`` without computing it.
 
     python benchmarks/template_push.py [--robots talos g1] [--directions ...] [--strategies ...] [--mpc standing]
-                                       [--push-height torso|com|METRES] [--json FILE]
+                                       [--push-height torso|com|METRES] [--optimum-cop-margin METRES] [--json FILE]
                                        [--robot-results docs/push_recovery/results.json] [--from-json FILE]
 """
 
@@ -69,6 +71,8 @@ def main(argv=None) -> int:
                         help="the MPC's configuration (see above)")  # fmt: skip
     parser.add_argument("--push-height", type=push_height, default="torso", metavar="torso|com|METRES",
                         help="where the push acts (see above; default: torso)")  # fmt: skip
+    parser.add_argument("--optimum-cop-margin", type=float, default=0.0, metavar="METRES",
+                        help="the optimum keeps its CoP this far from the support's edges (default: 0)")  # fmt: skip
     parser.add_argument("--json", type=Path, help="write one row per (robot, direction, strategy) to this file")
     parser.add_argument("--robot-results", type=Path, metavar="RESULTS_JSON",
                         help="a results.json of dipmpc bench push: print the robot beside its template")  # fmt: skip
@@ -94,10 +98,13 @@ def compute(args) -> list[dict]:
     robots = {name: dipmpc.load_robot(name) for name in args.robots}
     started = time.perf_counter()
     rows = [
-        template_cell(robots[robot], direction, strategy, args.push_height, args.mpc, DURATION_S)
+        template_cell(robots[robot], direction, strategy, args.push_height, args.mpc, DURATION_S,
+                      optimum_cop_margin_m=args.optimum_cop_margin)
         for robot, direction, strategy in tqdm(cells, desc="template pushes", unit="cell", file=sys.stderr)
     ]  # fmt: skip
     print(f"MPC configuration: {args.mpc} {CONFIGURATIONS[args.mpc]}")
+    if args.optimum_cop_margin:
+        print(f"The optimum keeps its CoP {args.optimum_cop_margin * 1e3:g} mm from the support's edges.")
     print(f"{len(cells)} cells in {time.perf_counter() - started:.0f} s")
     return rows
 
@@ -140,6 +147,17 @@ def print_table(rows) -> None:
         "\nstrategy's J_max. Where opt f/a is near 1.2, no controller of the model meets that target short of the"
         "\noptimum itself."
     )
+    shares = [row["optimum_cop_at_edge_share"] for row in rows if row.get("optimum_cop_at_edge_share") is not None]
+    if shares:
+        print(f"\nThe optima hold their CoP within 1 mm of the support's edges for {100 * min(shares):.0f}-"
+              f"{100 * max(shares):.0f} % of their recovery.")  # fmt: skip
+    failures = [row for row in rows if row.get("first_failure_reason")]
+    if failures:
+        print("\nFirst failure (the smallest push the MPC did not recover from; s after the push began):")
+        for row in failures:
+            cell = f"{row['robot']:<6} {row['direction']:<9} {row['strategy']:<6}"
+            print(f"  {cell} {row['first_failure_ns']:>6.2f} N s: {row['first_failure_time_s']:.2f} s, "
+                  f"{row['first_failure_reason']}")  # fmt: skip
     if rows[0].get("push_at", "com") == "com":
         print(
             "\nThe bounds are the linear inverted pendulum's: one point mass at constant height, pushed at its CoM,"

@@ -18,6 +18,7 @@ from dipmpc.bench import ImpulseSearch, PushCell, TrialJournal, run_push_benchma
 from dipmpc.bench import references
 from dipmpc.bench.report import format_markdown, format_targets
 from dipmpc.bounds import ankle_bound_ns, ankle_hip_bound_ns, push_geometry
+from dipmpc.limits import planar_limits
 
 
 def search_with(predicate, guesses=(35.3, 67.4), resolution_ns=1.0, **options) -> ImpulseSearch:
@@ -287,3 +288,76 @@ def test_template_table_sets_full_beside_the_optima_ratio_and_what_the_ankle_tar
     # Only full has the ratio columns; every row has its own optimum's share and mark.
     assert len(lines["ankle"]) == len(lines["hip"]) == len(lines["full"]) - 4
     assert lines["ankle"][5:8] == ["0.95", "ok", "0.95"] and lines["hip"][5:8] == ["0.96", "ok", "0.90"]
+
+
+def test_template_table_says_how_each_cells_first_failure_failed(capsys, benchmarks_importable):
+    import template_push
+
+    failed = {"robot": "g1", "direction": "backward", "strategy": "ankle", "j_max_ns": 7.25, "optimum_ns": 7.7,
+              "ankle_bound_ns": 7.8, "ankle_hip_bound_ns": 12.4, "first_failure_ns": 7.5,
+              "first_failure_reason": "the foot tips over its back edge", "first_failure_time_s": 1.79}  # fmt: skip
+    censored = {**failed, "strategy": "hip", "first_failure_ns": None, "first_failure_reason": None,
+                "first_failure_time_s": None}  # fmt: skip
+    template_push.print_table([failed, censored])
+    out = capsys.readouterr().out
+    assert "  g1     backward  ankle    7.50 N s: 1.79 s, the foot tips over its back edge" in out
+    # A cell where nothing failed has no first failure to give.
+    assert "hip  " not in out.split("First failure")[1]
+
+
+def test_the_template_search_keeps_the_runs_that_failed_and_its_first_failure_is_one_step_above_j_max():
+    from dipmpc.bench.template_push import search_impulses
+
+    @dataclass
+    class Run:
+        survived: bool
+        reason: str
+
+    tried = []
+
+    def trial(impulse):
+        tried.append(impulse)
+        return Run(impulse <= 6.5, "" if impulse <= 6.5 else f"fell under {impulse:g}")
+
+    search, failed = search_impulses(trial, [4.0, 9.0], resolution_ns=0.5)
+    assert search.j_max_ns == 6.5 and search.first_failure_ns == 7.0
+    assert failed[7.0].reason == "fell under 7" and set(failed) == {i for i in tried if i > 6.5}
+
+
+def test_a_template_trial_beyond_the_ankle_bound_reports_how_and_when_it_failed():
+    from dipmpc.bench.template_push import template_trial
+
+    robot = cached_robot("talos")
+    params, limits = robot.pendulum_parameters["sagittal"], planar_limits(robot, "sagittal")
+    nominal = robot.pendulum_state(robot.q_standing).plane("sagittal").q
+    run = template_trial(params, limits, nominal, "ankle", 3 * ankle_bound_ns(push_geometry(robot, 0.0)), 1.0, 0.8)
+    assert not run.survived and run.reason
+    # It falls after the push has begun, within the trial.
+    assert 0.0 < run.fall_time_s < 4.1
+
+
+def test_the_templates_optimum_keeps_the_cop_margin_it_is_given_and_refuses_one_that_leaves_no_support(monkeypatch):
+    import dipmpc.bench.template_push as template_push
+    from dipmpc.optimum import OptimumResult
+
+    seen = []
+
+    def fake_optimum(params, limits, *args):
+        seen.append(limits.cop_range_m)
+        low, high = limits.cop_range_m
+        # Its CoP on the front edge for two intervals of four, then 2 mm and 5 cm inside.
+        return OptimumResult(100.0, 0.1, True, "Solve_Succeeded", None, None, [high, high, high - 0.002, 0.0])
+
+    monkeypatch.setattr(template_push, "largest_recoverable_push", fake_optimum)
+    monkeypatch.setattr(template_push, "template_trial", lambda *args: type("Run", (), {"survived": True})())
+    robot = cached_robot("g1")
+    full_range = planar_limits(robot, "sagittal").cop_range_m
+    row = template_push.template_cell(robot, "forward", "ankle", resolution_ns=5.0, optimum_cop_margin_m=0.005)
+    assert seen == [pytest.approx((full_range[0] + 0.005, full_range[1] - 0.005))]
+    assert row["optimum_cop_margin_m"] == 0.005 and row["optimum_ns"] == pytest.approx(10.0)
+    assert row["optimum_cop_at_edge_share"] == 0.5
+    # Nothing failed up to the bracket's top: no first failure to report.
+    assert row["first_failure_ns"] is None and row["first_failure_reason"] is None
+    half_support = 0.5 * (full_range[1] - full_range[0])
+    with pytest.raises(ValueError, match="optimum_cop_margin_m"):
+        template_push.template_cell(robot, "forward", "ankle", optimum_cop_margin_m=half_support)
