@@ -30,6 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 from numba import literal_unroll
 
 from .humanoid import Humanoid
@@ -264,10 +265,23 @@ def default_planning(actuation: str, strategy: str) -> str:
 
 
 def default_actuation(robot: Humanoid) -> str:
-    """``"torque"`` for a robot whose every joint has a torque limit in its URDF (its joints take torques, as TALOS's
-    and G1's do in MuJoCo), else ``"position"``."""
-    effort = robot.model.effortLimit[6:]
-    return "torque" if bool(np.all(np.isfinite(effort) & (effort > 0.0))) else "position"
+    """``"torque"`` for a robot whose every joint that carries mass has a torque limit in its URDF (its joints take
+    torques, as TALOS's and G1's do in MuJoCo), else ``"position"``.
+
+    Joints that move only massless links (the fingers of a hand whose URDF gives them no inertia and no effort, as
+    Romeo's) do not count: no torque of theirs enters the balance, and the torque QP gives them none.
+    """
+    model = robot.model
+    data = model.createData()
+    pin.computeSubtreeMasses(model, data)
+    for joint in range(1, model.njoints):
+        start, count = model.idx_vs[joint], model.nvs[joint]
+        if start < 6:  # the floating base
+            continue
+        effort = model.effortLimit[start : start + count]
+        if data.mass[joint] > 0.0 and not bool(np.all(np.isfinite(effort) & (effort > 0.0))):
+            return "position"
+    return "torque"
 
 
 class BalanceController:
@@ -791,8 +805,9 @@ class BalanceController:
     cop_margin_fraction = 0.1
     # In torque mode the QP holds each sole's CoP this far (m) inside its rectangle, where the foot does not start to
     # roll, and the plan keeps a little more for its model's errors. Wider margins cost more recovery than the
-    # rolling they prevent (measured in push recovery on TALOS and G1).
-    sole_cop_margin_m = 0.005
+    # rolling they prevent: 2 mm against 5 raised the sagittal J_max of TALOS, G1, iCub and ARMAR-4 by 0 or 1 N s,
+    # and no margin down to none lost one.
+    sole_cop_margin_m = 0.002
     torque_cop_margin_m = 0.01
 
     # Background planning: a plan is taken this many ticks after the state it was made from, 3 ms at 1 kHz, 2.5 times

@@ -455,9 +455,10 @@ def _foot_points(tree: _Tree, joint_id: int) -> tuple[np.ndarray | None, str, li
             placement, shape = geometry_data.oMg[index], item.geometry
             if hasattr(shape, "vertices"):
                 vertices = np.asarray(shape.vertices())
+                name = f"the {tag} mesh {item.meshPath}"
                 if item.meshPath.lower().endswith(".dae") and collada_is_y_up(item.meshPath):
-                    placement = placement * COLLADA_Y_UP_TO_Z_UP
-                names.append(f"the {tag} mesh {item.meshPath}")
+                    placement, name = _foot_mesh_reading(vertices, placement, name)
+                names.append(name)
             else:
                 shape.computeLocalAABB()
                 low, high = shape.aabb_local.min_, shape.aabb_local.max_
@@ -469,6 +470,26 @@ def _foot_points(tree: _Tree, joint_id: int) -> tuple[np.ndarray | None, str, li
             source = " and ".join(name if count == 1 else f"{count} x {name}" for name, count in counts.items())
             return np.vstack(points), source, problems
     return None, "", problems
+
+
+def _foot_mesh_reading(vertices: np.ndarray, placement: pin.SE3, name: str) -> tuple[pin.SE3, str]:
+    """Where a y-up Collada foot mesh's vertices go, and what to call the mesh.
+
+    ROS's loaders turn a Collada file that says it is y-up onto the z-up world, and most URDFs place such meshes for
+    it. Some turn the mesh in their ``<origin>`` instead: iCub's ``upmc`` feet are placed one way in
+    example-robot-data and the other in icub-models. A foot is long (along x, forward) for its height, so the file's
+    word is taken unless the foot read as written is longer for its height than turned.
+    """
+    turned = placement * COLLADA_Y_UP_TO_Z_UP
+
+    def length_over_height(where: pin.SE3) -> float:
+        extent = np.ptp(vertices @ where.rotation.T, axis=0)
+        return float(extent[0] / max(extent[2], 1e-9))
+
+    if length_over_height(placement) <= length_over_height(turned):
+        return turned, name
+    return placement, f"{name} (read as written: turned from y-up to z-up as the file says, the foot would be "\
+                      "shorter for its height)"
 
 
 def _geometry_of_links(tree: ET.Element, links: set[str], tag: str) -> str | None:

@@ -9,11 +9,13 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
 from conftest import cached_robot
 
+import dipmpc
 from dipmpc.bench import ImpulseSearch, PushCell, TrialJournal, run_push_benchmark, run_searches
 from dipmpc.bench import references
 from dipmpc.bench.report import format_markdown, format_targets
@@ -267,6 +269,17 @@ def test_local_pool_and_dask_cluster_give_the_same_table(tmp_path):
     # Rerun in place: everything comes from the journal, the same numbers.
     rerun = run_push_benchmark(out_dir=tmp_path / "local", workers=1, **TINY)
     assert rerun["timing"]["trials_run"] == 0 and rerun["rows"] == local["rows"]
+
+
+def test_a_robot_given_by_its_file_gets_its_references_in_the_table(tmp_path):
+    # The rows name the robot by its label ("talos"), the references were made under the path given: the table must
+    # still find them.
+    path = str(Path(dipmpc.__file__).parent.parent / "robots" / "talos.toml")
+    results = run_push_benchmark(out_dir=tmp_path, workers=1, **{**TINY, "robots": [path]})
+    row, reference = results["rows"][0], results["references"][0]
+    assert row["robot"] == reference["robot"] == "talos" and row["robot_file"] == path
+    table = (tmp_path / "results.md").read_text()
+    assert f"| talos | forward | pd | {row['j_max_ns']:g} | {reference['ankle_bound_ns']:.1f} | " in table
 
 
 # --- the template benchmark's table --------------------------------------------------------------------------------

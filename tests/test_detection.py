@@ -66,10 +66,14 @@ def test_a_zero_posture_at_or_outside_the_knee_limits_stands_with_the_knees_bent
     assert "standing posture" in robot.config.description and "knees bent" in robot.config.description
 
 
-@pytest.mark.parametrize("y_up", [False, True], ids=["z-up file", "y-up file"])
-def test_collada_feet_of_its_own_package_give_the_sole(tmp_path, y_up):
-    urdf = write_package(tmp_path, humanoid_urdf(foot_geometry="mesh"), y_up=y_up)
+@pytest.mark.parametrize("y_up, says_y_up", [(False, None), (True, None), (False, True)],
+                         ids=["z-up file", "y-up file", "z-up file that says y-up"])  # fmt: skip
+def test_collada_feet_of_its_own_package_give_the_sole(tmp_path, y_up, says_y_up):
+    urdf = write_package(tmp_path, humanoid_urdf(foot_geometry="mesh"), y_up=y_up, says_y_up=says_y_up)
     robot = dipmpc.load_robot(urdf)
+    # A file that says y-up but is placed as written (as icub-models places iCub's feet) is read as written, and
+    # detection says so; turned, its foot would be 0.06 m long and 0.2 m tall.
+    assert ("read as written" in robot.config.description) == (says_y_up is True)
     assert robot.config.sole_x_m == pytest.approx(SOLE_X_M, abs=1e-6)
     assert robot.config.sole_y_m == pytest.approx((-SOLE_HALF_WIDTH_M, SOLE_HALF_WIDTH_M), abs=1e-6)
     folder = tmp_path / "synthetic_description"
@@ -160,6 +164,15 @@ def test_massless_moving_links_get_a_gram_in_mujoco_and_the_mass_stays(tmp_path)
     assert total == pytest.approx(robot.total_mass_kg, rel=0.01)
     assert total > robot.total_mass_kg  # the grams are there, and they are all that was added
     assert total - robot.total_mass_kg == pytest.approx(6 * 1e-3)
+
+
+def test_joints_that_move_nothing_need_no_torque_limit_for_torque_mode(tmp_path):
+    from dipmpc.controller import default_actuation
+
+    # Fingers without inertia or effort (as Romeo's hands are written) leave the robot in torque mode ...
+    assert default_actuation(_load(tmp_path, humanoid_urdf(fingers=3, finger_effort_nm=0.0))) == "torque"
+    # ... a joint that carries mass without a torque limit does not.
+    assert default_actuation(_load(tmp_path, humanoid_urdf(ankle_effort_nm=0.0))) == "position"
 
 
 def test_standing_torques_balance_the_weight_above_the_ankles(tmp_path):

@@ -216,6 +216,23 @@ def test_feasible_targets_are_met():
     np.testing.assert_allclose(upper - lower, relative, atol=2e-3)
 
 
+def test_the_whole_coms_task_weighs_more_along_x():
+    """A CoM acceleration the contacts cannot give, against a shape task that pulls the other way: the heavier
+    forward weight trades the shape for the CoM along x only."""
+    robot = cached_robot("talos")
+    errors = {}
+    for factor in (1.0, 5.0):
+        dynamics = InverseDynamics(robot, weights=DynamicsWeights(com_x_factor=factor))
+        dynamics.update(robot.q_standing, np.zeros(robot.model.nv))
+        com = np.array([3.0, 3.0, 0.0])
+        shape = np.array([-6.0, -6.0, 0.0])
+        result = dynamics.solve(DynamicsTargets(com_acceleration=com, relative_acceleration=shape))
+        achieved = result.corner_forces_n.reshape(8, 3).sum(axis=0) / robot.total_mass_kg + np.array([0.0, 0.0, -9.81])
+        errors[factor] = np.abs(achieved - com)
+    assert errors[5.0][0] < 0.6 * errors[1.0][0]
+    assert errors[5.0][1] == pytest.approx(errors[1.0][1], rel=0.1)
+
+
 def test_standing_torques_hold_the_weight_like_gravity_compensation():
     robot = cached_robot("g1")
     dynamics = InverseDynamics(robot)

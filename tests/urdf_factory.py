@@ -47,6 +47,7 @@ def humanoid_urdf(
     base_rotation: np.ndarray | None = None,
     fingers: int = 0,
     ankle_effort_nm: float = 100.0,
+    finger_effort_nm: float = 100.0,
     name: str = "synthetic",
 ) -> str:
     """A 0.9 m humanoid: pelvis, legs (hip yaw/roll/pitch, knee, ankle pitch/roll, foot), trunk, arms, head.
@@ -64,6 +65,8 @@ def humanoid_urdf(
             upright robot): a zero posture that does not stand z up, x forward.
         fingers: Massless moving links added to each hand.
         ankle_effort_nm: The effort limit of the ankle joints.
+        finger_effort_nm: The effort limit of the finger joints (0: none, as URDFs give for joints they do not
+            actuate).
         name: The ``<robot name>``.
     """
     rotation = np.eye(3) if base_rotation is None else np.asarray(base_rotation, dtype=float)
@@ -120,23 +123,26 @@ def humanoid_urdf(
         parts += [_link(f"{side}_forearm", 0.5, (0, 0, -0.1)), _joint(f"{side}_elbow", f"{side}_upper_arm", f"{side}_forearm", (0, 0, -0.2))]
         for finger in range(fingers):
             link = f"{side}_finger_{finger}"
-            parts += [_link(link, 0.0), _joint(f"{link}_joint", f"{side}_forearm", link, (0, 0.01 * finger, -0.2))]
+            parts += [_link(link, 0.0), _joint(f"{link}_joint", f"{side}_forearm", link, (0, 0.01 * finger, -0.2),
+                                                       effort=finger_effort_nm)]
     return f'<?xml version="1.0"?>\n<robot name="{name}">' + "".join(parts) + "</robot>\n"
 
 
-def box_collada(size, centre, y_up: bool = False) -> str:
-    """A Collada file of one box (m); authored y-up when asked, with its vertices turned accordingly."""
+def box_collada(size, centre, y_up: bool = False, says_y_up: bool | None = None) -> str:
+    """A Collada file of one box (m); authored y-up when asked, with its vertices turned accordingly. ``says_y_up``:
+    what its ``up_axis`` says, when not what it is (a file written z-up that calls itself y-up)."""
     half, centre = np.array(size) / 2.0, np.array(centre, dtype=float)
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half + centre
     if y_up:  # the file's y is the world's z, its z the world's -y
         corners = corners[:, [0, 2, 1]] * np.array([1.0, 1.0, -1.0])
     faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
              (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]  # fmt: skip
+    up_axis = "Y_UP" if (y_up if says_y_up is None else says_y_up) else "Z_UP"
     positions = " ".join(f"{x:.6f}" for x in corners.ravel())
     indices = " ".join(str(i) for face in faces for i in face)
     return f"""<?xml version="1.0" encoding="utf-8"?>
 <COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
-  <asset><unit name="meter" meter="1"/><up_axis>{"Y_UP" if y_up else "Z_UP"}</up_axis></asset>
+  <asset><unit name="meter" meter="1"/><up_axis>{up_axis}</up_axis></asset>
   <library_geometries><geometry id="box" name="box"><mesh>
     <source id="box-positions"><float_array id="box-array" count="24">{positions}</float_array>
       <technique_common><accessor source="#box-array" count="8" stride="3">
@@ -152,13 +158,13 @@ def box_collada(size, centre, y_up: bool = False) -> str:
 """
 
 
-def write_package(root: Path, urdf_text: str, y_up: bool = False) -> Path:
+def write_package(root: Path, urdf_text: str, y_up: bool = False, says_y_up: bool | None = None) -> Path:
     """Lay out a ROS-style package ``synthetic_description`` under ``root`` (``urdf/robot.urdf`` and
-    ``meshes/foot.dae``, the foot box as a mesh); return the URDF's path."""
+    ``meshes/foot.dae``, the foot box as a mesh, see :func:`box_collada`); return the URDF's path."""
     package = root / "synthetic_description"
     (package / "urdf").mkdir(parents=True)
     (package / "meshes").mkdir()
-    (package / "meshes" / "foot.dae").write_text(box_collada(FOOT_BOX_SIZE_M, FOOT_BOX_CENTRE_M, y_up))
+    (package / "meshes" / "foot.dae").write_text(box_collada(FOOT_BOX_SIZE_M, FOOT_BOX_CENTRE_M, y_up, says_y_up))
     urdf = package / "urdf" / "robot.urdf"
     urdf.write_text(urdf_text)
     return urdf

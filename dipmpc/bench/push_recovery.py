@@ -292,6 +292,9 @@ def run_push_benchmark(
         stats = run_searches(searches, make_spec, run_trial, executor, journal, progress, "push cells")
         reference_rows = references.rows()
     labels = robot_labels(loaded)
+    # Rows and references are matched by the robot's label, as the tables name it (not by the path given).
+    for reference in reference_rows:
+        reference["robot"] = labels[reference["robot"]]
     rows = [_row(cell, labels[cell.robot], actuations[cell.robot], searches[cell], stats.trials[cell],
                  bounds[cell.robot, cell.direction], duration_s) for cell in cells]  # fmt: skip
     push_points = {}

@@ -73,7 +73,11 @@ class DynamicsWeights:
     by about as much as an angular momentum rate error of ``m z`` N m (TALOS: 80 N m), hence the two weights' ratio.
 
     Attributes:
-        com: The whole CoM's acceleration task, per (m/s²)².
+        com: The whole CoM's acceleration task, per (m/s²)², sideways and vertically.
+        com_x_factor: Along the world's x axis (the robot's forward at standing) the whole CoM's task weighs this many
+            times ``com``. Forward and backward, stopping the CoM comes before the pendulum's shape and the trunk:
+            five times raised every sagittal J_max of the push benchmark by 1 to 4 N s on TALOS, G1, iCub and ARMAR-4;
+            sideways the same weight made the unloaded foot slide sooner.
         relative: The task of the upper CoM's acceleration relative to the lower one's (the pendulum's shape: its hip
             and masses), per (m/s²)²; the sub-CoMs' targets are given to the QP as the whole CoM's and this.
         trunk: The trunk's angular acceleration task, per (rad/s²)².
@@ -85,6 +89,7 @@ class DynamicsWeights:
     """
 
     com: float = 2e3
+    com_x_factor: float = 5.0
     relative: float = 5e2
     trunk: float = 10.0
     momentum: float = 0.0
@@ -93,7 +98,7 @@ class DynamicsWeights:
     arms_tied: float = 1e3
 
     def __post_init__(self):
-        for name in ("com", "relative", "trunk", "momentum", "posture", "force", "arms_tied"):
+        for name in ("com", "com_x_factor", "relative", "trunk", "momentum", "posture", "force", "arms_tied"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"DynamicsWeights.{name} must be a finite number >= 0, got {value!r}")
@@ -309,6 +314,8 @@ class InverseDynamics:
         self._posture_weights = np.full(nv - 6, self.weights.posture)
         if self.arms_tied:
             self._posture_weights[robot.arm_v_indices - 6] = self.weights.arms_tied
+        self._com_weights = self.weights.com * np.array([self.weights.com_x_factor, 1.0, 1.0])
+        self._no_com_weights = np.zeros(3)
         self._trunk_weights = np.full(3, self.weights.trunk)
         self._momentum_weights = np.full(3, self.weights.momentum)
         # The QP's size: the joints' accelerations and the corners' generator weights; the right sole's and the
@@ -451,7 +458,7 @@ class InverseDynamics:
         trunk_rate = no if targets.trunk_angular_velocity is None else targets.trunk_angular_velocity
         posture_q = self.posture_reference if targets.posture_q is None else targets.posture_q
         posture_v = self._zero_joints if targets.posture_v is None else targets.posture_v
-        com_weight = 0.0 if targets.com_acceleration is None else weights.com
+        com_weights = self._no_com_weights if targets.com_acceleration is None else self._com_weights
         relative_weight = 0.0 if targets.relative_acceleration is None else weights.relative
         before = (
             state.mass_matrix, state.bias, state.contact, state.sole_jacobians, state.sole_errors,
@@ -461,7 +468,7 @@ class InverseDynamics:
             arm,
         )  # fmt: skip
         after = (
-            com, relative, com_weight, relative_weight, self._trunk_weights, momentum_target, self._momentum_weights,
+            com, relative, com_weights, relative_weight, self._trunk_weights, momentum_target, self._momentum_weights,
             state.q[7:], state.v[6:], posture_q, posture_v, self._posture_gains, self._posture_weights,
             self._generator_reference, weights.force, self.contacts.corner_floor_n, self._torque_limits,
             self._lower_limits, self._upper_limits, self._velocity_limits, self.joint_limit_horizon_s,

@@ -658,7 +658,7 @@ def dynamics_problem(
     mass_matrix, bias, contact, sole_jacobians, sole_errors, sole_velocities, sole_drifts, sole_gains, generators,
     upper_jacobian, upper_drift, masses, gravity, trunk_jacobian, trunk_drift, trunk_rotation, trunk_angular_velocity,
     trunk_reference, trunk_rate, trunk_gains, external_force, external_arm, corner_arms_from_com, com_target,
-    relative_target, com_weight, relative_weight, trunk_weights, momentum_target, momentum_weights, q_joints,
+    relative_target, com_weights, relative_weight, trunk_weights, momentum_target, momentum_weights, q_joints,
     v_joints, posture_q, posture_v, posture_gains, posture_weights, generator_reference, generator_weight,
     corner_floor_n, torque_limits, lower_limits, upper_limits, velocity_limits, limit_horizon_s, max_acceleration,
 ):
@@ -710,12 +710,12 @@ def dynamics_problem(
 
     # Task rows, weighted: R y + r0, r0 = √w (c - target). The whole CoM, m c̈ = Σ f + m g + F, and the upper CoM
     # relative to the lower one, c̈_u - c̈_l = (m / m_l) (J_u v̇ + J̇_u v) - (Σ f + m g + F) / m_l.
-    task_count = (3 if com_weight > 0.0 else 0) + (3 if relative_weight > 0.0 else 0) + 6
+    with_com = com_weights.max() > 0.0
+    task_count = (3 if with_com else 0) + (3 if relative_weight > 0.0 else 0) + 6
     tasks = np.zeros((task_count, n))
     residual = np.zeros(task_count)
     row = 0
-    if com_weight > 0.0:
-        root = np.sqrt(com_weight)
+    if with_com:
         on_v = np.zeros((3, nv))
         on_f = np.zeros((3, 24))
         constant = np.zeros(3)
@@ -725,8 +725,10 @@ def dynamics_problem(
             constant[i] = gravity[i] + external_force[i] / total - com_target[i]
         out = np.zeros((3, n))
         _reduced_rows(on_v, on_f, base_from_joints, base_constant, generators, out, constant, corner_floor_n)
-        tasks[row : row + 3] = root * out
-        residual[row : row + 3] = root * constant
+        for i in range(3):
+            root = np.sqrt(com_weights[i])
+            tasks[row + i] = root * out[i]
+            residual[row + i] = root * constant[i]
         row += 3
     if relative_weight > 0.0:
         root = np.sqrt(relative_weight)
@@ -908,7 +910,7 @@ def dynamics_tick(
     mass_matrix, bias, contact, sole_jacobians, sole_errors, sole_velocities, sole_drifts, sole_gains, generators,
     upper_jacobian, upper_drift, masses, gravity, trunk_jacobian, trunk_drift, trunk_rotation, trunk_angular_velocity,
     trunk_reference, trunk_rate, trunk_gains, external_force, external_arm, corner_positions, com, com_target,
-    relative_target, com_weight, relative_weight, trunk_weights, momentum_target, momentum_weights, q_joints,
+    relative_target, com_weights, relative_weight, trunk_weights, momentum_target, momentum_weights, q_joints,
     v_joints, posture_q, posture_v, posture_gains, posture_weights, generator_reference, generator_weight,
     corner_floor_n, torque_limits, lower_limits, upper_limits, velocity_limits, limit_horizon_s, max_acceleration,
     corner_arms, held, at_high, active, active_high, tolerance, attempts,
@@ -927,7 +929,7 @@ def dynamics_tick(
         mass_matrix, bias, contact, sole_jacobians, sole_errors, sole_velocities, sole_drifts, sole_gains, generators,
         upper_jacobian, upper_drift, masses, gravity, trunk_jacobian, trunk_drift, trunk_rotation,
         trunk_angular_velocity, trunk_reference, trunk_rate, trunk_gains, external_force, external_arm,
-        corner_positions - com, com_target, relative_target, com_weight, relative_weight, trunk_weights,
+        corner_positions - com, com_target, relative_target, com_weights, relative_weight, trunk_weights,
         momentum_target, momentum_weights, q_joints, v_joints, posture_q, posture_v, posture_gains, posture_weights,
         generator_reference, generator_weight, corner_floor_n, torque_limits, lower_limits, upper_limits,
         velocity_limits, limit_horizon_s, max_acceleration,
