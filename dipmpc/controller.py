@@ -157,16 +157,21 @@ def _balancing_status(plan_status: str | None, ik_status, dynamics_status=None) 
     )  # fmt: skip
 
 
+# No joint angle, velocity or torque of a robot, nor a base position in metres, comes near this: a number beyond it
+# is a solve gone wrong, and MuJoCo stops a simulation whose controls pass 1e10.
+_ABSURD = 1e9
+
+
 @njit
 def _finite(*vectors: np.ndarray) -> bool:
-    """Whether every entry of the 1-D arrays ``vectors`` is finite: a sum of squares is NaN or infinite when any
-    entry is (or when the numbers are absurd, beyond 1e150, which a robot loop must not command either). Compiled:
-    0.5 µs for three vectors, against 1.3 µs each for a NumPy dot product and 5 for ``np.isfinite``."""
+    """Whether every entry of the 1-D arrays ``vectors`` is finite and of a size a robot can mean (their sum of squares
+    is NaN or infinite when any entry is, and beyond ``_ABSURD²`` when one is absurd). Compiled: 0.5 µs for three
+    vectors, against 1.3 µs each for a NumPy dot product and 5 for ``np.isfinite``."""
     total = 0.0
     for vector in literal_unroll(vectors):
         for value in vector:
             total += value * value
-    return math.isfinite(total)
+    return total <= _ABSURD * _ABSURD
 
 
 @dataclass
@@ -508,7 +513,7 @@ class BalanceController:
             raise ValueError(f"q and v must have shapes ({model.nq},) and ({model.nv},), got {q.shape} and {v.shape}")
         self._tick += 1
         if not _finite(q, v):
-            return self._holding("the measured state is not finite", start)
+            return self._holding("the measured state is not finite (or beyond 1e9)", start)
         if self.strategy == "pd":
             return Command(self._hold.q_ref, self._hold.v_ref, self._hold.tau_ff,
                            ControllerStatus(ControllerMode.STANDING), configuration_ref=self._hold.configuration,
@@ -600,7 +605,7 @@ class BalanceController:
         joint_q_ref = robot.q_standing[7:] if configuration_ref is None else configuration_ref[7:]
         if not _finite(tau, joint_v_ref, joint_q_ref):
             observer.lost_track()
-            return self._holding("the joint torques are not finite", start, state=pendulum, q=q, v=v)
+            return self._holding("the joint torques are not finite (or beyond 1e9)", start, state=pendulum, q=q, v=v)
         self._hold = _Hold(joint_q_ref.copy(), joint_v_ref, tau, None if configuration_ref is None
                            else configuration_ref.copy())  # fmt: skip
         return _command((

@@ -203,6 +203,20 @@ def test_torque_mode_commands_torques_with_a_light_damping_and_no_stiffness():
     assert command.status.ok and command.status.dynamics == "solved"
 
 
+def test_absurd_but_finite_torques_are_held_not_commanded(monkeypatch):
+    # A solve gone wrong can give numbers that are finite yet absurd; MuJoCo stops a simulation at 1e10.
+    robot = cached_robot("g1")
+    controller = BalanceController(robot, "com")
+    controller.step(robot.q_standing, np.zeros(robot.model.nv))
+    nv = robot.model.nv
+    absurd = DynamicsResult(np.full(nv - 6, 1e12), np.zeros(nv), np.zeros((2, 4, 3)), np.zeros((2, 6)), np.zeros(6),
+                            DynamicsStatus.SOLVED, 3, 0.0)  # fmt: skip
+    monkeypatch.setattr(controller.dynamics, "solve", lambda targets: absurd)
+    command = controller.step(robot.q_standing, np.zeros(nv))
+    assert command.status.mode == ControllerMode.HOLDING and "beyond 1e9" in command.status.message
+    assert np.abs(command.tau_ff).max() < 1e4
+
+
 def test_a_failed_torque_qp_holds_gravity_compensation_and_says_so(monkeypatch):
     robot = cached_robot("g1")
     controller = BalanceController(robot, "com")

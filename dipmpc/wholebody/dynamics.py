@@ -76,8 +76,8 @@ class DynamicsWeights:
         com: The whole CoM's acceleration task, per (m/s²)², sideways and vertically.
         com_x_factor: Along the world's x axis (the robot's forward at standing) the whole CoM's task weighs this many
             times ``com``. Forward and backward, stopping the CoM comes before the pendulum's shape and the trunk:
-            five times raised every sagittal J_max of the push benchmark by 1 to 4 N s on TALOS, G1, iCub and ARMAR-4;
-            sideways the same weight made the unloaded foot slide sooner.
+            five times (with the soles' 2 mm CoP margin) raised the push benchmark's sagittal J_max under ``full`` by
+            1 to 4 N s on TALOS, G1, iCub and ARMAR-4; sideways the same weight made the unloaded foot slide sooner.
         relative: The task of the upper CoM's acceleration relative to the lower one's (the pendulum's shape: its hip
             and masses), per (m/s²)²; the sub-CoMs' targets are given to the QP as the whole CoM's and this.
         trunk: The trunk's angular acceleration task, per (rad/s²)².
