@@ -488,8 +488,8 @@ def _foot_mesh_reading(vertices: np.ndarray, placement: pin.SE3, name: str) -> t
 
     if length_over_height(placement) <= length_over_height(turned):
         return turned, name
-    return placement, f"{name} (read as written: turned from y-up to z-up as the file says, the foot would be "\
-                      "shorter for its height)"
+    why = "turned from y-up to z-up as the file says, the foot would be shorter for its height"
+    return placement, f"{name} (read as written: {why})"
 
 
 def _geometry_of_links(tree: ET.Element, links: set[str], tag: str) -> str | None:
