@@ -41,6 +41,15 @@ class PlanarLimits:
     def with_reach(self, **ranges) -> "PlanarLimits":
         return replace(self, reach=replace(self.reach, **ranges))
 
+    def with_cop_margin(self, margin_m: float, name: str = "cop_margin_m") -> "PlanarLimits":
+        """These limits with the CoP kept ``margin_m`` (m) inside the support's edges; ``name`` is the option the
+        error for a margin that is negative, not finite or leaves no support names."""
+        low, high = self.cop_range_m
+        if not (math.isfinite(margin_m) and 0.0 <= 2.0 * margin_m < high - low):
+            raise ValueError(f"{name} must be >= 0 m and leave some of the support {self.cop_range_m}, "
+                             f"got {margin_m!r}")  # fmt: skip
+        return replace(self, cop_range_m=(low + margin_m, high - margin_m))
+
 
 def planar_limits(robot, plane: str) -> PlanarLimits:
     """Limits of ``robot``'s pendulum in ``plane`` (``"sagittal"`` or ``"frontal"``) at its standing posture."""

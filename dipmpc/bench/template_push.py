@@ -10,8 +10,6 @@ beside the robot's own J_max.
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -107,12 +105,7 @@ def template_cell(
     ground_height_m = push_point_height_m(robot, push_at)
     height_m = ground_height_m - params.ankle_height_m
     geometry = push_geometry(robot, direction) if push_at == "com" else push_geometry(robot, direction, ground_height_m)
-    low, high = limits.cop_range_m
-    if not (math.isfinite(optimum_cop_margin_m) and 0.0 <= 2.0 * optimum_cop_margin_m < high - low):
-        raise ValueError(
-            f"optimum_cop_margin_m must be >= 0 m and leave some of the support, got {optimum_cop_margin_m!r}"
-        )
-    optimum_limits = replace(limits, cop_range_m=(low + optimum_cop_margin_m, high - optimum_cop_margin_m))
+    optimum_limits = limits.with_cop_margin(optimum_cop_margin_m, "optimum_cop_margin_m")
     optimum = largest_recoverable_push(params, optimum_limits, nominal, strategy, height_m, sign, duration_s)
     search, failed = search_impulses(
         lambda impulse: template_trial(params, limits, nominal, strategy, impulse, sign, height_m, configuration,

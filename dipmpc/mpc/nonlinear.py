@@ -150,9 +150,7 @@ def build_nonlinear_problem(
     times = np.concatenate([[0.0], np.cumsum(intervals)])
     steps = intervals.size
     weight_n = params.total_mass_kg * params.gravity_m_s2
-    cop_low, cop_high = limits.cop_range_m[0] + cop_margin_m, limits.cop_range_m[1] - cop_margin_m
-    if not cop_low < cop_high:
-        raise ValueError(f"cop_margin_m = {cop_margin_m} leaves no support in {limits.cop_range_m}")
+    cop_low, cop_high = limits.with_cop_margin(cop_margin_m).cop_range_m
     half_foot_m = 0.5 * (limits.cop_range_m[1] - limits.cop_range_m[0])
     h = params.ankle_height_m
     # Rows on d = (generalised forces S u (4), reaction beyond the weight (2)); τ1 = d0 + d1, τ2 = d1, f = d2, d3.

@@ -361,9 +361,7 @@ def build_problem(
     row_kinds: list[tuple[str, float]] = []
     node_rows: list[list[tuple[int, str, float]]] = []
     # Each row: (coefficients on x_k (2n), on a_k (n), lower, upper, slack family, slack scale).
-    cop_low, cop_high = limits.cop_range_m[0] + cop_margin_m, limits.cop_range_m[1] - cop_margin_m
-    if not cop_low < cop_high:
-        raise ValueError(f"cop_margin_m = {cop_margin_m} leaves no support in {limits.cop_range_m}")
+    cop_low, cop_high = limits.with_cop_margin(cop_margin_m).cop_range_m
     state_part = np.concatenate([-input_from_state[0], np.zeros(n)])
     for bound, sign in ((cop_high, 1.0), (cop_low, -1.0)):
         # -τ1 - h R_h - p R_z <= 0 (upper) and >= 0 (lower), R_z = m g + Rz_a a.
